@@ -185,7 +185,7 @@ def to_spec(morphology: Morphology) -> str:
     return "+".join(parts)
 
 
-_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_NUMBER = r"(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"  # unsigned: '-' separates lengths
 _LENGTHS_RE = re.compile(rf"^{_NUMBER}(?:-{_NUMBER})*$")
 
 

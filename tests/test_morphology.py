@@ -115,7 +115,7 @@ def test_spec_examples() -> None:
         ("env10", "unknown preset"),
         ("", "empty"),
         ("1-x-2", "not numbers"),
-        ("1--2", "positive"),
+        ("1--2", "not numbers"),
         ("1-1+Q", "unknown or repeated flag"),
         ("1-1+U+U", "unknown or repeated flag"),
         ("1-1+U=0.1", "E_lo:E_hi"),
