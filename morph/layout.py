@@ -62,7 +62,9 @@ def split_flat_obs(obs: np.ndarray, n_links: int) -> tuple[np.ndarray, np.ndarra
     """Split one arm's flat observation into ``tokens [N, TOKEN_DIM]`` and ``globals [G]``."""
     expected = TOKEN_DIM * n_links + GLOBAL_DIM
     if obs.shape != (expected,):
-        raise ValueError(f"flat observation of a {n_links}-link arm must have shape ({expected},); got {obs.shape}")
+        raise ValueError(
+            f"flat observation of a {n_links}-link arm must have shape ({expected},); got {obs.shape}"
+        )
     return obs[: TOKEN_DIM * n_links].reshape(n_links, TOKEN_DIM), obs[TOKEN_DIM * n_links :]
 
 

@@ -77,7 +77,9 @@ class Morphology:
             raise ValueError(f"at most {MAX_LINKS} links are supported; got {len(lengths)}")
         for i, x in enumerate(lengths):
             if not math.isfinite(x) or x <= 0.0:
-                raise ValueError(f"link {i} length must be a positive finite number of metres; got {x}")
+                raise ValueError(
+                    f"link {i} length must be a positive finite number of metres; got {x}"
+                )
         object.__setattr__(self, "lengths", lengths)
         if self.noise_u is not None:
             lo, hi = (float(v) for v in self.noise_u)
@@ -206,7 +208,9 @@ def parse_spec(spec: str | Morphology) -> Morphology:
     if isinstance(spec, Morphology):
         return spec
     if not isinstance(spec, str):
-        raise TypeError(f"morphology must be a spec string or a Morphology; got {type(spec).__name__}")
+        raise TypeError(
+            f"morphology must be a spec string or a Morphology; got {type(spec).__name__}"
+        )
     text = spec.strip()
     if text in PAPER_ENVS:
         return PAPER_ENVS[text]
@@ -261,7 +265,9 @@ class MorphologySampler:
     def __post_init__(self) -> None:
         lo, hi = self.n_links
         if not (1 <= lo <= hi <= MAX_LINKS):
-            raise ValueError(f"n_links must satisfy 1 <= lo <= hi <= {MAX_LINKS}; got {self.n_links}")
+            raise ValueError(
+                f"n_links must satisfy 1 <= lo <= hi <= {MAX_LINKS}; got {self.n_links}"
+            )
         a, b = self.length_range
         if not (math.isfinite(a) and math.isfinite(b) and 0.0 < a <= b):
             raise ValueError(f"length_range must satisfy 0 < lo <= hi; got {self.length_range}")

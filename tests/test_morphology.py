@@ -84,7 +84,9 @@ def test_f_is_monotone_for_accepted_beta() -> None:
 
 def test_realised_delta() -> None:
     m = Morphology((0.1,), noise_u=DEFAULT_NOISE_U, beta=DEFAULT_BETA)
-    assert m.realised_delta(np.array([0.2]), 0.01)[0] == pytest.approx(0.2 - DEFAULT_BETA * 0.04 + 0.01)
+    assert m.realised_delta(np.array([0.2]), 0.01)[0] == pytest.approx(
+        0.2 - DEFAULT_BETA * 0.04 + 0.01
+    )
     clean = Morphology((0.1,))
     assert clean.realised_delta(np.array([0.2]), 0.5)[0] == pytest.approx(0.2)
 
