@@ -16,6 +16,15 @@ them. Neither module keeps per-batch state between calls.
 
 Each module exposes ``trunk``: the sub-module(s) that encode the link tokens. Fine-tuning modes
 freeze it (see :mod:`morph.sac`); everything else counts as the head.
+
+``log_std`` is returned *raw* (unbounded): the SAC core clamps it to :data:`LOG_STD_BOUNDS` before
+sampling. Backbones never clamp, so a backbone's output is exactly what its head computes.
+
+Batching constraints, so that the SAC core can copy the critics with :func:`copy.deepcopy` and batch
+twin critics with :func:`torch.func.stack_module_state` + :func:`torch.func.vmap`: ``forward`` writes
+no state onto the module, calls no ``.item()``, and branches in Python only on shapes, never on
+tensor values. (The ``gnn`` builds its graph with ``mask.nonzero()``, a data-dependent shape; it is
+vmap-able over *parameters* with an unbatched mask, which is what a twin-critic ensemble needs.)
 """
 
 from __future__ import annotations
@@ -40,6 +49,68 @@ class BackboneSpec:
     token_dim: int
     global_dim: int
     n_max: int
+
+    def __post_init__(self) -> None:
+        check_positive(token_dim=self.token_dim, n_max=self.n_max)
+        if not isinstance(self.global_dim, int) or self.global_dim < 0:
+            raise ValueError(f"global_dim must be an int >= 0; got {self.global_dim!r}")
+
+
+LOG_STD_BOUNDS: tuple[float, float] = (-5.0, 2.0)
+"""Range the SAC core clamps the actor's raw ``log_std`` to (as in CleanRL and SB3-style SAC)."""
+
+
+def check_positive(**values: int) -> None:
+    """Raise ``ValueError`` unless every keyword value is an ``int`` > 0 (``bool`` is rejected).
+
+    Example: ``check_positive(hidden=config.hidden, layers=config.layers)``.
+    """
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+            raise ValueError(f"{name} must be a positive int; got {value!r}")
+
+
+def check_config(config: Any, expected: type) -> None:
+    """Raise ``ValueError`` unless ``config`` is an instance of the backbone's ``expected`` Config."""
+    if not isinstance(config, expected):
+        raise ValueError(f"expected a {expected.__name__}; got {type(config).__name__}: {config!r}")
+
+
+def check_inputs(
+    spec: BackboneSpec,
+    tokens: torch.Tensor,
+    mask: torch.Tensor,
+    globals_: torch.Tensor,
+    actions: torch.Tensor | None = None,
+) -> None:
+    """Raise ``ValueError`` unless the batch has the contract's shapes (shapes only, no values).
+
+    Args:
+        spec: the sizes the module was built for.
+        tokens: ``[B, N, spec.token_dim]`` link tokens.
+        mask: ``[B, N]`` bool, True = real link.
+        globals_: ``[B, spec.global_dim]`` per-arm features.
+        actions: ``[B, N]`` per-link actions (critic only).
+    """
+    if tokens.dim() != 3 or tokens.shape[-1] != spec.token_dim:
+        raise ValueError(
+            f"tokens must have shape [B, N, {spec.token_dim}]; got {tuple(tokens.shape)}"
+        )
+    b, n = tokens.shape[0], tokens.shape[1]
+    if n == 0:
+        raise ValueError("tokens must hold at least one link (N >= 1); got N = 0")
+    if mask.shape != (b, n) or mask.dtype != torch.bool:
+        raise ValueError(
+            f"mask must be a bool tensor of shape [B, N] = {(b, n)}; "
+            f"got {mask.dtype} {tuple(mask.shape)}"
+        )
+    if globals_.shape != (b, spec.global_dim):
+        raise ValueError(
+            f"globals_ must have shape [B, {spec.global_dim}] = {(b, spec.global_dim)}; "
+            f"got {tuple(globals_.shape)}"
+        )
+    if actions is not None and actions.shape != (b, n):
+        raise ValueError(f"actions must have shape [B, N] = {(b, n)}; got {tuple(actions.shape)}")
 
 
 class ActorModule(Protocol):
@@ -70,8 +141,11 @@ class Backbone(Protocol):
     """A registered backbone: its config presets and its two builders."""
 
     name: ClassVar[str]
+    """The registry key, e.g. ``"gru"``."""
+    Config: ClassVar[type]
+    """The frozen dataclass of hyper-parameters (one docstring per field)."""
     presets: ClassVar[dict[str, Any]]
-    """Named frozen-dataclass configs; must contain ``"default"`` (CPU-friendly)."""
+    """Named ``Config`` instances; must contain ``"default"`` (CPU-friendly) and ``"tiny"`` (tests)."""
 
     @staticmethod
     def build_actor(spec: BackboneSpec, config: Any) -> nn.Module: ...

@@ -1,0 +1,182 @@
+"""Backbone comparison with rliable: IQM and friends with stratified-bootstrap intervals,
+probability of improvement, performance profiles.
+
+Scores are final success rates in ``[0, 1]`` (``eval.csv``). A *task* is one
+(experiment, stage, condition, morphology) cell that every compared backbone has; a backbone's
+score matrix is ``[seeds, tasks]`` over the seeds that have every task.
+
+Reproducibility: rliable 1.2.0 draws its bootstrap indices from numpy's *global* generator
+(``np.random.choice`` in ``StratifiedBootstrap.update_indices``) whatever ``random_state`` is given,
+so each estimate runs inside :func:`seeded_numpy`, which seeds the global generator and restores
+its state afterwards.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from rliable import library as rly
+from rliable import metrics
+
+from analysis.load import RunTable
+
+TASK_KEYS: tuple[str, ...] = ("experiment", "stage", "condition", "morphology")
+"""Columns that identify one task."""
+
+AGGREGATES: Mapping[str, object] = {
+    "IQM": metrics.aggregate_iqm,
+    "Median": metrics.aggregate_median,
+    "Mean": metrics.aggregate_mean,
+    "Optimality gap": metrics.aggregate_optimality_gap,
+}
+"""rliable aggregate functions reported, by name (optimality gap: lower is better)."""
+
+DEFAULT_REPS: int = 2_000
+"""Bootstrap replications of ``python -m analysis.report`` (``--reps``)."""
+
+DEFAULT_BOOTSTRAP_SEED: int = 0
+"""Seed of numpy's global generator for every bootstrap (``--bootstrap-seed``)."""
+
+
+@contextlib.contextmanager
+def seeded_numpy(seed: int) -> Iterator[None]:
+    """Seed numpy's global generator for the block, then restore its previous state."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+@dataclass(frozen=True)
+class ScoreSet:
+    """Score matrices for rliable.
+
+    Attributes:
+        scores: ``[seeds, tasks]`` success rates per group (backbone).
+        tasks: the task keys, in column order.
+        seeds: the seeds, in row order, per group.
+        notes: what was dropped and why.
+    """
+
+    scores: Mapping[str, np.ndarray]
+    tasks: tuple[tuple[str, ...], ...]
+    seeds: Mapping[str, tuple[int, ...]]
+    notes: tuple[str, ...]
+
+
+def score_matrices(
+    table: RunTable, by: str = "backbone", experiments: Sequence[str] | None = None
+) -> ScoreSet:
+    """Build ``[seeds, tasks]`` matrices of final success per value of ``by``."""
+    notes: list[str] = []
+    if table.evals.empty:
+        return ScoreSet({}, (), {}, ("no eval.csv rows: nothing to compare",))
+    ev = table.with_runs(table.evals)
+    if experiments is not None:
+        ev = ev[ev["experiment"].isin(list(experiments))]
+    ev = ev.assign(score=ev["success_rate"].astype(float))
+    groups = sorted(ev[by].astype(str).unique())
+    task_sets = [
+        {tuple(map(str, t)) for t in ev[ev[by] == g][list(TASK_KEYS)].drop_duplicates().itertuples(index=False)}
+        for g in groups
+    ]
+    common = sorted(set.intersection(*task_sets)) if task_sets else []
+    dropped = sum(len(s) for s in task_sets) - len(common) * len(groups)
+    if dropped:
+        notes.append(f"{dropped} (group, task) cells not shared by every {by} were left out of the comparison")
+    if not common:
+        return ScoreSet({}, (), {}, (*notes, f"no task is shared by every {by}"))
+    scores: dict[str, np.ndarray] = {}
+    seeds: dict[str, tuple[int, ...]] = {}
+    for g in groups:
+        sub = ev[ev[by] == g]
+        key = sub[list(TASK_KEYS)].astype(str).agg("\x1f".join, axis=1)
+        sub = sub.assign(task=key)
+        wide = sub.pivot_table(index="seed", columns="task", values="score", aggfunc="mean")
+        cols = ["\x1f".join(t) for t in common]
+        wide = wide.reindex(columns=cols).dropna(axis=0, how="any")
+        if wide.empty:
+            notes.append(f"{by} {g}: no seed has every shared task; left out")
+            continue
+        scores[g] = wide.to_numpy(dtype=float)  # [seeds, tasks]
+        seeds[g] = tuple(int(s) for s in wide.index)
+    return ScoreSet(scores, tuple(common), seeds, tuple(notes))
+
+
+def aggregate_intervals(
+    scores: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS, seed: int = DEFAULT_BOOTSTRAP_SEED
+) -> tuple[pd.DataFrame, dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """IQM, median, mean and optimality gap with stratified-bootstrap 95 % intervals.
+
+    Returns:
+        A long table (group, aggregate, estimate, ci_low, ci_high, n_runs, n_tasks), and rliable's
+        point and interval dictionaries (for ``plot_utils.plot_interval_estimates``).
+    """
+    funcs = list(AGGREGATES.values())
+
+    def aggregate(x: np.ndarray) -> np.ndarray:
+        return np.array([f(x) for f in funcs])  # type: ignore[operator]
+
+    with seeded_numpy(seed):
+        point, interval = rly.get_interval_estimates(dict(scores), aggregate, reps=reps)
+    rows = []
+    for g, est in point.items():
+        for i, name in enumerate(AGGREGATES):
+            rows.append(
+                {
+                    "group": g,
+                    "aggregate": name,
+                    "estimate": float(est[i]),
+                    "ci_low": float(interval[g][0, i]),
+                    "ci_high": float(interval[g][1, i]),
+                    "n_runs": scores[g].shape[0],
+                    "n_tasks": scores[g].shape[1],
+                }
+            )
+    return pd.DataFrame(rows), point, interval
+
+
+def improvement_probabilities(
+    scores: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS, seed: int = DEFAULT_BOOTSTRAP_SEED
+) -> tuple[pd.DataFrame, dict[str, float], dict[str, np.ndarray]]:
+    """P(X > Y) for every pair of groups (X before Y in sorted order), with 95 % intervals.
+
+    Returns:
+        A table (x, y, probability, ci_low, ci_high) and rliable's dictionaries keyed ``"X,Y"``.
+    """
+    pairs = {f"{x},{y}": (scores[x], scores[y]) for x, y in itertools.combinations(sorted(scores), 2)}
+    if not pairs:
+        return pd.DataFrame(columns=["x", "y", "probability", "ci_low", "ci_high"]), {}, {}
+
+    def poi(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.array([metrics.probability_of_improvement(a, b)])
+
+    with seeded_numpy(seed):
+        point, interval = rly.get_interval_estimates(pairs, poi, reps=reps)
+    rows = []
+    probs: dict[str, float] = {}
+    cis: dict[str, np.ndarray] = {}
+    for key, est in point.items():
+        x, y = key.split(",")
+        ci = np.asarray(interval[key]).reshape(2)
+        probs[key], cis[key] = float(np.ravel(est)[0]), ci
+        rows.append({"x": x, "y": y, "probability": probs[key], "ci_low": float(ci[0]), "ci_high": float(ci[1])})
+    return pd.DataFrame(rows), probs, cis
+
+
+def performance_profiles(
+    scores: Mapping[str, np.ndarray],
+    taus: np.ndarray,
+    reps: int = DEFAULT_REPS,
+    seed: int = DEFAULT_BOOTSTRAP_SEED,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Score-distribution performance profiles at ``taus`` with 95 % bands (rliable)."""
+    with seeded_numpy(seed):
+        return rly.create_performance_profile(dict(scores), taus, reps=reps)

@@ -1,0 +1,192 @@
+"""Curves, sample complexity and final-success statistics over seeds (pandas/numpy).
+
+Percentiles use numpy's default linear interpolation (``np.percentile``), the same as pandas'
+``quantile``: the 25-75 band of ``[100, 200, 300, 400]`` is ``[175, 325]`` around a median 250.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from analysis.load import RunTable
+
+SUCCESS_METRIC: str = "success_rate"
+"""The periodic evaluation metric of ``metrics.csv`` that curves and sample complexity use."""
+
+DEFAULT_THRESHOLD: float = 0.9
+"""Success rate that defines sample complexity (the paper's 90 %)."""
+
+SCRATCH: str = "scratch"
+"""The ``condition`` tag of the from-scratch baseline that ratios are taken against."""
+
+PANEL: tuple[str, ...] = ("experiment", "stage", "backbone", "target")
+"""Columns identifying one transfer panel; ``condition`` and ``seed`` vary inside it."""
+
+CURVE_COLUMNS: tuple[str, ...] = (*PANEL, "condition", "seed", "run", "step", "value")
+"""Columns of :func:`target_curves` and :func:`align_curves`."""
+
+
+def target_curves(table: RunTable, metric: str = SUCCESS_METRIC) -> pd.DataFrame:
+    """The ``metric`` of each run with a ``target`` tag, on that target morphology, by step."""
+    runs = table.runs[table.runs["target"].notna()]
+    if runs.empty or table.metrics.empty:
+        return pd.DataFrame(columns=list(CURVE_COLUMNS))
+    m = table.metrics[table.metrics["metric"] == metric]
+    m = m.merge(runs[["run", *PANEL, "condition", "seed"]], on="run", how="inner")
+    m = m[m["morphology"].astype(str) == m["target"].astype(str)]
+    out = m[list(CURVE_COLUMNS[:-2])].copy()
+    out["step"] = m["step"].astype(np.int64)
+    out["value"] = m["value"].astype(float)
+    return out.sort_values(["run", "step"]).drop_duplicates(["run", "step"], keep="last").reset_index(drop=True)
+
+
+def align_curves(curves: pd.DataFrame, group: Sequence[str] = PANEL) -> pd.DataFrame:
+    """Put every run of a ``group`` on the union of its steps, by linear interpolation.
+
+    A run is only interpolated between its own first and last evaluation (never extrapolated),
+    so seeds with the same evaluation schedule are left exactly as written.
+    """
+    if curves.empty:
+        return curves.copy()
+    pieces = []
+    for _, g in curves.groupby(list(group), dropna=False, sort=True):
+        grid = np.unique(g["step"].to_numpy())  # [S]
+        for _, r in g.groupby("run", sort=True):
+            steps = r["step"].to_numpy(dtype=float)  # [s]
+            values = r["value"].to_numpy(dtype=float)  # [s]
+            inside = grid[(grid >= steps.min()) & (grid <= steps.max())]  # [S']
+            piece = pd.DataFrame({"step": inside, "value": np.interp(inside, steps, values)})
+            for col in CURVE_COLUMNS[:-2]:
+                piece[col] = r[col].iloc[0]
+            pieces.append(piece[list(CURVE_COLUMNS)])
+    return pd.concat(pieces, ignore_index=True)
+
+
+def quantile_curves(aligned: pd.DataFrame) -> pd.DataFrame:
+    """Median and 25/75 percentiles over seeds per panel, condition and step."""
+    cols = [*PANEL, "condition", "step"]
+    if aligned.empty:
+        return pd.DataFrame(columns=[*cols, "n", "median", "q25", "q75"])
+    g = aligned.groupby(cols, dropna=False)["value"]
+    out = pd.DataFrame(
+        {
+            "n": g.size(),
+            "median": g.median(),
+            "q25": g.quantile(0.25),
+            "q75": g.quantile(0.75),
+        }
+    ).reset_index()
+    return out
+
+
+def steps_to_threshold(
+    steps: Sequence[float], values: Sequence[float], threshold: float, censor_at: float
+) -> tuple[float, bool]:
+    """The first step whose value is ``>= threshold``, or ``(censor_at, False)`` if none is.
+
+    Args:
+        steps: evaluation steps, increasing.
+        values: the metric at those steps.
+        threshold: e.g. 0.9.
+        censor_at: what a run that never reached it counts as (its training length).
+    """
+    s = np.asarray(steps, dtype=float)  # [S]
+    v = np.asarray(values, dtype=float)  # [S]
+    hit = np.flatnonzero(v >= threshold)
+    if hit.size == 0:
+        return float(censor_at), False
+    return float(s[hit[0]]), True
+
+
+def sample_complexity(
+    curves: pd.DataFrame, table: RunTable, threshold: float = DEFAULT_THRESHOLD
+) -> pd.DataFrame:
+    """Steps to ``threshold`` per run; runs that never got there count as their total steps.
+
+    Returns:
+        Columns ``PANEL + condition, seed, run, steps, reached``.
+    """
+    cols = [*PANEL, "condition", "seed", "run", "steps", "reached"]
+    if curves.empty:
+        return pd.DataFrame(columns=cols)
+    total = table.runs.set_index("run")["total_steps"]
+    rows = []
+    for run, r in curves.groupby("run", sort=True):
+        r = r.sort_values("step")
+        censor = total.get(run)
+        if censor is None or pd.isna(censor):
+            censor = float(r["step"].max())
+        steps, reached = steps_to_threshold(r["step"], r["value"], threshold, float(censor))
+        first = r.iloc[0]
+        rows.append({**{c: first[c] for c in (*PANEL, "condition", "seed")}, "run": run, "steps": steps, "reached": reached})
+    return pd.DataFrame(rows, columns=cols)
+
+
+def iqr_summary(values: Sequence[float]) -> tuple[float, float, float]:
+    """``(median, 25th percentile, 75th percentile)`` of ``values``."""
+    v = np.asarray(values, dtype=float)  # [n]
+    q25, med, q75 = np.percentile(v, [25, 50, 75])
+    return float(med), float(q25), float(q75)
+
+
+def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
+    """Median and IQR of steps-to-threshold per panel and condition, and the ratio to scratch.
+
+    ``ratio_to_scratch`` is the condition's median over the ``scratch`` median of the same panel;
+    ``improvement_pct = 100 * (1 - ratio)`` (the paper's "about 35 %") and
+    ``reduction_factor = 1 / ratio`` (its "nearly a factor of 10").
+    """
+    cols = [*PANEL, "condition", "n", "n_reached", "median", "q25", "q75", "ratio_to_scratch", "improvement_pct", "reduction_factor"]
+    if per_run.empty:
+        return pd.DataFrame(columns=cols)
+    rows = []
+    for key, g in per_run.groupby([*PANEL, "condition"], dropna=False, sort=True):
+        med, q25, q75 = iqr_summary(g["steps"])
+        rows.append({**dict(zip([*PANEL, "condition"], key, strict=True)), "n": len(g), "n_reached": int(g["reached"].sum()), "median": med, "q25": q25, "q75": q75})
+    out = pd.DataFrame(rows)
+    scratch = out[out["condition"] == SCRATCH].set_index(list(PANEL))["median"]
+    base = [scratch.get(tuple(r[c] for c in PANEL), np.nan) for _, r in out.iterrows()]
+    out["ratio_to_scratch"] = out["median"] / np.asarray(base, dtype=float)
+    out["improvement_pct"] = 100.0 * (1.0 - out["ratio_to_scratch"])
+    out["reduction_factor"] = 1.0 / out["ratio_to_scratch"]
+    return out[cols]
+
+
+FINAL_KEYS: tuple[str, ...] = ("experiment", "stage", "backbone", "condition", "morphology")
+"""Columns identifying one cell of the final-success tables."""
+
+
+def final_success(table: RunTable) -> pd.DataFrame:
+    """Final success (``eval.csv``) over seeds, in percent, per experiment/stage/backbone/condition/morphology."""
+    cols = [*FINAL_KEYS, "n", "mean_pct", "median_pct", "q25_pct", "q75_pct"]
+    if table.evals.empty or table.runs.empty:
+        return pd.DataFrame(columns=cols)
+    ev = table.with_runs(table.evals)
+    ev = ev.assign(pct=100.0 * ev["success_rate"].astype(float))
+    g = ev.groupby(list(FINAL_KEYS), dropna=False, sort=True)["pct"]
+    out = pd.DataFrame(
+        {"n": g.size(), "mean_pct": g.mean(), "median_pct": g.median(), "q25_pct": g.quantile(0.25), "q75_pct": g.quantile(0.75)}
+    ).reset_index()
+    return out[cols]
+
+
+def success_pivot(final: pd.DataFrame, value: str = "mean_pct") -> pd.DataFrame:
+    """Conditions x morphologies of one (experiment, stage, backbone) slice of :func:`final_success`."""
+    order = list(dict.fromkeys(final["morphology"]))
+    pivot = final.pivot_table(index="condition", columns="morphology", values=value, aggfunc="first")
+    pivot = pivot.reindex(index=_natural(list(pivot.index)))
+    return pivot[[m for m in _natural(order) if m in pivot.columns]]
+
+
+def _natural(labels: Sequence[str]) -> list[str]:
+    """Sort ``env2`` before ``env10``; other labels keep their place after the presets."""
+
+    def key(label: str) -> tuple[int, int, str]:
+        if label.startswith("env") and label[3:].isdigit():
+            return (0, int(label[3:]), label)
+        return (1, 0, label)
+
+    return sorted(labels, key=key)

@@ -1,0 +1,135 @@
+"""Markdown and CSV tables, and ours beside the paper's numbers (``baselines/paper_results.csv``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+PAPER_COLUMNS: tuple[str, ...] = (
+    "experiment",
+    "stage",
+    "model",
+    "condition",
+    "train_envs",
+    "eval_env",
+    "metric",
+    "value",
+    "source",
+    "note",
+)
+"""Columns of ``paper_results.csv``: one reported number a row; success rates in percent."""
+
+SC_METRICS: dict[str, str] = {
+    "sample_complexity_improvement_pct": "improvement_pct",
+    "sample_complexity_reduction_factor": "reduction_factor",
+}
+"""Paper sample-complexity metrics and the :func:`analysis.stats.summarise_sample_complexity`
+column that computes the same quantity from our runs."""
+
+
+def default_paper_results() -> Path:
+    """``baselines/paper_results.csv`` of this checkout."""
+    return Path(__file__).resolve().parents[1] / "baselines" / "paper_results.csv"
+
+
+def load_paper_results(path: str | Path) -> pd.DataFrame:
+    """Read the paper's numbers, checking the columns.
+
+    Raises:
+        ValueError: when a column of :data:`PAPER_COLUMNS` is missing.
+    """
+    frame = pd.read_csv(path, dtype=str, keep_default_na=False)
+    missing = [c for c in PAPER_COLUMNS if c not in frame.columns]
+    if missing:
+        raise ValueError(f"{path}: missing columns {missing}; expected {list(PAPER_COLUMNS)}")
+    frame["value"] = frame["value"].astype(float)
+    return frame[list(PAPER_COLUMNS)]
+
+
+COMPARISON_COLUMNS: tuple[str, ...] = (
+    "experiment",
+    "stage",
+    "model",
+    "condition",
+    "eval_env",
+    "metric",
+    "paper",
+    "backbone",
+    "ours",
+    "ours_q25",
+    "ours_q75",
+    "n",
+    "source",
+    "note",
+)
+"""Columns of :func:`paper_comparison`."""
+
+
+def paper_comparison(paper: pd.DataFrame, final: pd.DataFrame, sample: pd.DataFrame) -> pd.DataFrame:
+    """Each paper number beside ours, one row per backbone that ran it (ours empty if none did).
+
+    Args:
+        paper: :func:`load_paper_results`.
+        final: :func:`analysis.stats.final_success` (success in percent, mean over seeds).
+        sample: :func:`analysis.stats.summarise_sample_complexity`.
+    """
+    rows = []
+    for _, p in paper.iterrows():
+        base = {
+            "experiment": p["experiment"],
+            "stage": p["stage"],
+            "model": p["model"],
+            "condition": p["condition"],
+            "eval_env": p["eval_env"],
+            "metric": p["metric"],
+            "paper": p["value"],
+            "source": p["source"],
+            "note": p["note"],
+        }
+        ours: list[dict[str, object]] = []
+        if p["metric"] == "success_rate_pct" and not final.empty:
+            m = final[
+                (final["experiment"] == p["experiment"])
+                & (final["stage"] == p["stage"])
+                & (final["condition"] == p["condition"])
+                & (final["morphology"] == p["eval_env"])
+            ]
+            ours = [
+                {"backbone": r["backbone"], "ours": r["mean_pct"], "ours_q25": r["q25_pct"], "ours_q75": r["q75_pct"], "n": r["n"]}
+                for _, r in m.iterrows()
+            ]
+        elif p["metric"] in SC_METRICS and not sample.empty:
+            m = sample[
+                (sample["experiment"] == p["experiment"])
+                & (sample["stage"] == p["stage"])
+                & (sample["condition"] == p["condition"])
+                & (sample["target"] == p["eval_env"])
+            ]
+            ours = [
+                {"backbone": r["backbone"], "ours": r[SC_METRICS[p["metric"]]], "ours_q25": np.nan, "ours_q75": np.nan, "n": r["n"]}
+                for _, r in m.iterrows()
+            ]
+        if not ours:
+            ours = [{"backbone": "", "ours": np.nan, "ours_q25": np.nan, "ours_q75": np.nan, "n": 0}]
+        rows += [{**base, **o} for o in ours]
+    return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
+
+
+def to_markdown(frame: pd.DataFrame, title: str, footer: str, floatfmt: str = ".1f") -> str:
+    """A Markdown section: a heading, the table (``pandas.to_markdown``), the footer line."""
+    body = frame.to_markdown(index=False, floatfmt=floatfmt) if not frame.empty else "_(no rows)_"
+    return f"## {title}\n\n{body}\n\n_{footer}_\n"
+
+
+def write_table(
+    frame: pd.DataFrame, out_dir: Path, stem: str, title: str, footer: str, floatfmt: str = ".1f"
+) -> list[Path]:
+    """Write ``stem.csv`` and ``stem.md`` (with the footer line) under ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / f"{stem}.csv"
+    md_path = out_dir / f"{stem}.md"
+    frame.to_csv(csv_path, index=False)
+    md_path.write_text(to_markdown(frame, title, footer, floatfmt))
+    return [csv_path, md_path]

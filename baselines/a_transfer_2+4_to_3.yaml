@@ -1,0 +1,56 @@
+# Paper Sec. V-A, Fig. 3: train Rec-SAC on the 2-link and 4-link arms together, test zero-shot on
+# the 3-link arm (41 %), then fine-tune on it; compare with training the 3-link arm from scratch and
+# with starting from an agent trained on the 4-link arm only (21.5 % zero-shot).
+# Arms: the paper's 2-link arm is not in its table; we use '1-1' (two links of L). 4 links: env1;
+# 3 links: env4 (all links L).
+# Chosen (the paper gives no step counts): 1M arm-steps of pretraining, 500k of fine-tuning,
+# evaluation every 10k steps. 200 test episodes and 10 seeds as in the paper.
+experiment: a_transfer_2+4_to_3
+description: train on 2+4 links, zero-shot and fine-tune on 3 links vs from scratch and vs 4-only
+program: morph.train
+resources: {cpus: 1, gpus: 0}
+args:
+  preset: paper
+  eval_every: 10000
+  eval_episodes: 50          # periodic evaluations (curves, sample complexity)
+  final_eval_episodes: 200   # the paper's test: 200 episodes per arm
+  no_progress: true
+grid:
+  backbone: [gru]
+  seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+stages:
+  - name: pretrain
+    args:
+      total_steps: 1000000
+      eval_envs: ["1-1", env1, env4]      # the training arms and the zero-shot target
+    variants:
+      - name: train-2+4
+        args: {envs: ["1-1", env1]}
+      - name: train-4
+        args: {envs: [env1]}
+  - name: finetune
+    tags: {target: env4}
+    args:
+      envs: [env4]
+      eval_envs: [env4]
+      total_steps: 500000
+    variants:
+      - name: scratch
+      - name: pretrained-2+4
+        init_from: {stage: pretrain, match: [backbone, seed], where: {condition: train-2+4}}
+        args: {finetune: full}
+      - name: pretrained-4
+        init_from: {stage: pretrain, match: [backbone, seed], where: {condition: train-4}}
+        args: {finetune: full}
+sizes:
+  full: {}
+  smoke:
+    args:
+      preset: tiny
+      total_steps: 300
+      eval_every: 100
+      eval_episodes: 2
+      final_eval_episodes: 2
+      set: {sac.learning_starts: 100}
+    grid:
+      seed: [0]

@@ -1,0 +1,71 @@
+# Paper Sec. V-A, Figs. 5 and 6: env-steps to reach 90 % success.
+#   4-link arm (env1): from scratch vs pretrained on 3 links (about 35 % fewer samples) and on
+#   2 links (around 2 % fewer);
+#   3-link arm (env4): from scratch vs pretrained on 2 links and on 4 links (nearly 10x fewer).
+# Pretraining arms: 2 links '1-1', 3 links env4, 4 links env1. The threshold is applied by
+# `python -m analysis.report` to the periodic success_rate on the target (tag `target`).
+experiment: c_sample_complexity
+description: sample complexity to 90 % success, from scratch vs pretrained on N +- x links
+program: morph.train
+resources: {cpus: 1, gpus: 0}
+args:
+  preset: paper
+  eval_every: 10000
+  eval_episodes: 50          # periodic evaluations (curves, sample complexity)
+  final_eval_episodes: 200   # the paper's test: 200 episodes per arm
+  no_progress: true
+grid:
+  backbone: [gru]
+  seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+stages:
+  - name: pretrain
+    args:
+      total_steps: 1000000
+      eval_envs: ["1-1", env4, env1]
+    variants:
+      - name: train-2
+        args: {envs: ["1-1"]}
+      - name: train-3
+        args: {envs: [env4]}
+      - name: train-4
+        args: {envs: [env1]}
+  - name: finetune-4link
+    tags: {target: env1}
+    args:
+      envs: [env1]
+      eval_envs: [env1]
+      total_steps: 500000
+    variants:
+      - name: scratch
+      - name: pretrained-3
+        init_from: {stage: pretrain, match: [backbone, seed], where: {condition: train-3}}
+        args: {finetune: full}
+      - name: pretrained-2
+        init_from: {stage: pretrain, match: [backbone, seed], where: {condition: train-2}}
+        args: {finetune: full}
+  - name: finetune-3link
+    tags: {target: env4}
+    args:
+      envs: [env4]
+      eval_envs: [env4]
+      total_steps: 500000
+    variants:
+      - name: scratch
+      - name: pretrained-2
+        init_from: {stage: pretrain, match: [backbone, seed], where: {condition: train-2}}
+        args: {finetune: full}
+      - name: pretrained-4
+        init_from: {stage: pretrain, match: [backbone, seed], where: {condition: train-4}}
+        args: {finetune: full}
+sizes:
+  full: {}
+  smoke:
+    args:
+      preset: tiny
+      total_steps: 300
+      eval_every: 100
+      eval_episodes: 2
+      final_eval_episodes: 2
+      set: {sac.learning_starts: 100}
+    grid:
+      seed: [0]

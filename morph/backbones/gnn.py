@@ -1,0 +1,231 @@
+"""``gnn``: message passing over the arm's chain graph (SMP-style shared weights), torch-geometric.
+
+Graph: one node per *real* link (``mask.nonzero()``, so padded slots never become nodes), edges
+between consecutive real links of the same arm in both directions, built for the whole padded batch
+at once (:func:`chain_graph`). The rows of the batch are disjoint graphs: torch-geometric's batching
+(a flat node set, one ``edge_index``, a ``batch`` vector of row ids).
+
+Node features: ``[token, globals, (i / n, 1 / n)]`` with ``i`` the 1-based link index and ``n`` the
+link count (:func:`morph.backbones.layers.link_position_features`), so each node knows where it
+sits; the critic appends the node's action. A linear layer with ReLU embeds them, then
+``rounds`` rounds of :class:`ChainConv` with the *same* weights each round: a node receives one
+message from its parent and one from its child, from separate MLPs per direction, and a GRU cell
+updates its state from the pair. Information travels ``rounds`` links per forward pass; the goal is
+in every token, so each node sees it directly.
+
+Actor: an MLP head per node gives ``(mean, log_std)``, scattered back into ``[B, N]``. Critic,
+``q_aggregate``: ``"mean"`` pools the node states per arm (``global_mean_pool``) and an MLP maps the
+pooled state to Q; ``"sum"`` applies an MLP per node and sums the per-node values per arm.
+
+``trunk`` is the embedding plus the shared message-passing layer (:class:`ChainEncoder`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import torch
+from torch import nn
+from torch_geometric.nn import MessagePassing, global_mean_pool
+from torch_geometric.utils import scatter
+
+from morph.backbones.base import BackboneSpec, check_config, check_inputs, check_positive
+from morph.backbones.layers import POSITION_DIM, Q_AGGREGATES, link_position_features, make_mlp
+
+
+@dataclass(frozen=True)
+class GNNConfig:
+    """Hyper-parameters of the ``gnn`` backbone."""
+
+    hidden: int = 64
+    """Node state size (embedding, messages, GRU update, heads)."""
+    rounds: int = 3
+    """Rounds of message passing, all with the same weights."""
+    head_layers: int = 1
+    """Hidden layers of the output MLPs (actor per node; critic on the pooled state or per node)."""
+    q_aggregate: str = "mean"
+    """``"mean"``: mean-pool node states, then an MLP to Q; ``"sum"``: per-node Q values, summed."""
+
+    def __post_init__(self) -> None:
+        check_positive(hidden=self.hidden, rounds=self.rounds)
+        if isinstance(self.head_layers, bool) or not isinstance(self.head_layers, int):
+            raise ValueError(f"head_layers must be an int >= 0; got {self.head_layers!r}")
+        if self.head_layers < 0:
+            raise ValueError(f"head_layers must be an int >= 0; got {self.head_layers!r}")
+        if self.q_aggregate not in Q_AGGREGATES:
+            raise ValueError(f"q_aggregate must be one of {Q_AGGREGATES}; got {self.q_aggregate!r}")
+
+
+def chain_graph(
+    mask: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The batch's chain graphs over real links, vectorised.
+
+    Args:
+        mask: ``[B, N]`` bool, True = real link.
+
+    Returns:
+        ``(row [M], col [M], edge_index [2, E], edge_dir [E])``: the row and link slot of each of
+        the ``M`` real links (node ``k`` is link ``col[k]`` of arm ``row[k]``, in row-major order);
+        the directed edges, first every parent -> child edge then the reverse ones; and each edge's
+        direction (0 = parent -> child, 1 = child -> parent). Consecutive real links of a row are
+        parent and child even if padded slots sit between them.
+    """
+    row, col = mask.nonzero(as_tuple=True)  # [M], [M] row-major
+    same_arm = row[1:] == row[:-1]  # [M - 1]
+    parent = same_arm.nonzero(as_tuple=True)[0]  # [E / 2]
+    child = parent + 1  # [E / 2]
+    edge_index = torch.stack(
+        (torch.cat((parent, child)), torch.cat((child, parent)))
+    )  # [2, E] (source, target)
+    edge_dir = torch.cat((torch.zeros_like(parent), torch.ones_like(parent)))  # [E]
+    return row, col, edge_index, edge_dir
+
+
+class ChainConv(MessagePassing):
+    """One round of direction-aware message passing on a chain, with a GRU node update.
+
+    A node's incoming messages are ``[from its parent, from its child]`` (zeros where there is
+    none), each from its own MLP over ``[source state, target state]``; the node's new state is
+    ``GRUCell(messages, state)``.
+
+    Args:
+        hidden: node state size.
+    """
+
+    def __init__(self, hidden: int) -> None:
+        super().__init__(aggr="sum")
+        self.from_parent = make_mlp(2 * hidden, hidden, 1, hidden)
+        self.from_child = make_mlp(2 * hidden, hidden, 1, hidden)
+        self.update_cell = nn.GRUCell(2 * hidden, hidden)
+
+    def forward(
+        self, x: torch.Tensor, edge_index: torch.Tensor, edge_dir: torch.Tensor
+    ) -> torch.Tensor:
+        """New node states ``[M, H]`` from states ``x [M, H]``."""
+        messages = self.propagate(edge_index, x=x, edge_dir=edge_dir)  # [M, 2H]
+        return self.update_cell(messages, x)
+
+    def message(self, x_i: torch.Tensor, x_j: torch.Tensor, edge_dir: torch.Tensor) -> torch.Tensor:
+        """Message to target ``i`` from source ``j``: ``[E, 2H]``, one half zero by direction."""
+        pair = torch.cat((x_j, x_i), dim=-1)  # [E, 2H]
+        down = (edge_dir == 0).unsqueeze(-1)  # [E, 1] parent -> child
+        zero = torch.zeros((), dtype=x_i.dtype, device=x_i.device)
+        from_parent = torch.where(down, self.from_parent(pair), zero)  # [E, H]
+        from_child = torch.where(down, zero, self.from_child(pair))  # [E, H]
+        return torch.cat((from_parent, from_child), dim=-1)
+
+
+class ChainEncoder(nn.Module):
+    """Embed node features, then ``rounds`` rounds of one shared :class:`ChainConv`.
+
+    Args:
+        in_dim: node features.
+        hidden: node state size.
+        rounds: rounds of message passing.
+    """
+
+    def __init__(self, in_dim: int, hidden: int, rounds: int) -> None:
+        super().__init__()
+        self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
+        self.conv = ChainConv(hidden)
+        self.rounds = rounds
+
+    def forward(
+        self, x: torch.Tensor, edge_index: torch.Tensor, edge_dir: torch.Tensor
+    ) -> torch.Tensor:
+        """Node states ``[M, H]`` from node features ``x [M, in_dim]``."""
+        h = self.embed(x)  # [M, H]
+        for _ in range(self.rounds):
+            h = self.conv(h, edge_index, edge_dir)  # [M, H]
+        return h
+
+
+def _node_features(
+    tokens: torch.Tensor,
+    mask: torch.Tensor,
+    globals_: torch.Tensor,
+    row: torch.Tensor,
+    col: torch.Tensor,
+) -> torch.Tensor:
+    """``[M, F + G + 2]``: token, the arm's globals and the link's position, per real link."""
+    position = link_position_features(mask, tokens.dtype)  # [B, N, 2]
+    return torch.cat((tokens[row, col], globals_[row], position[row, col]), dim=-1)
+
+
+class GNNActor(nn.Module):
+    """Chain-GNN actor: per-node ``(mean, log_std)`` scattered back into ``[B, N]``."""
+
+    def __init__(self, spec: BackboneSpec, config: GNNConfig) -> None:
+        super().__init__()
+        check_config(config, GNNConfig)
+        self.spec = spec
+        in_dim = spec.token_dim + spec.global_dim + POSITION_DIM
+        self.trunk = ChainEncoder(in_dim, config.hidden, config.rounds)
+        self.head = make_mlp(config.hidden, config.hidden, config.head_layers, 2)
+
+    def forward(
+        self, tokens: torch.Tensor, mask: torch.Tensor, globals_: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-link ``(mean [B, N], log_std [B, N])``; padded links get 0."""
+        check_inputs(self.spec, tokens, mask, globals_)
+        row, col, edge_index, edge_dir = chain_graph(mask)
+        h = self.trunk(_node_features(tokens, mask, globals_, row, col), edge_index, edge_dir)
+        out = self.head(h)  # [M, 2]
+        dense = out.new_zeros(*mask.shape, 2).index_put((row, col), out)  # [B, N, 2]
+        return dense[..., 0], dense[..., 1]
+
+
+class GNNCritic(nn.Module):
+    """Chain-GNN critic: node states from ``[features, action]``, aggregated per arm to Q."""
+
+    def __init__(self, spec: BackboneSpec, config: GNNConfig) -> None:
+        super().__init__()
+        check_config(config, GNNConfig)
+        self.spec = spec
+        self.q_aggregate = config.q_aggregate
+        in_dim = spec.token_dim + spec.global_dim + POSITION_DIM + 1
+        self.trunk = ChainEncoder(in_dim, config.hidden, config.rounds)
+        self.head = make_mlp(config.hidden, config.hidden, config.head_layers, 1)
+
+    def forward(
+        self,
+        tokens: torch.Tensor,
+        mask: torch.Tensor,
+        globals_: torch.Tensor,
+        actions: torch.Tensor,
+    ) -> torch.Tensor:
+        """``q [B]``; see :mod:`morph.backbones.base`."""
+        check_inputs(self.spec, tokens, mask, globals_, actions)
+        row, col, edge_index, edge_dir = chain_graph(mask)
+        x = torch.cat(
+            (_node_features(tokens, mask, globals_, row, col), actions[row, col].unsqueeze(-1)),
+            dim=-1,
+        )  # [M, F + G + 2 + 1]
+        h = self.trunk(x, edge_index, edge_dir)  # [M, H]
+        b = mask.shape[0]
+        if self.q_aggregate == "mean":
+            return self.head(global_mean_pool(h, row, size=b)).squeeze(-1)  # [B]
+        return scatter(self.head(h), row, dim=0, dim_size=b, reduce="sum").squeeze(-1)  # [B]
+
+
+class GNNBackbone:
+    """Registry entry ``"gnn"`` (chain message passing, torch-geometric)."""
+
+    name: ClassVar[str] = "gnn"
+    Config: ClassVar[type] = GNNConfig
+    presets: ClassVar[dict[str, GNNConfig]] = {
+        "default": GNNConfig(hidden=64, rounds=3, head_layers=1),
+        "tiny": GNNConfig(hidden=8, rounds=2, head_layers=1),
+    }
+
+    @staticmethod
+    def build_actor(spec: BackboneSpec, config: GNNConfig) -> GNNActor:
+        """Build the actor for ``spec`` (accepts any ``N``)."""
+        return GNNActor(spec, config)
+
+    @staticmethod
+    def build_critic(spec: BackboneSpec, config: GNNConfig) -> GNNCritic:
+        """Build the critic for ``spec`` (accepts any ``N``)."""
+        return GNNCritic(spec, config)

@@ -1,0 +1,81 @@
+"""Small building blocks shared by the backbones: an MLP builder and padding-safe link helpers."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def make_mlp(in_dim: int, hidden: int, n_layers: int, out_dim: int | None) -> nn.Sequential:
+    """``n_layers`` blocks of ``Linear -> ReLU`` of width ``hidden``, then an optional output layer.
+
+    Args:
+        in_dim: input features.
+        hidden: width of every hidden layer.
+        n_layers: number of hidden ``Linear -> ReLU`` blocks (0 gives a single linear map).
+        out_dim: features of a final ``Linear`` without activation, or ``None`` to end on the last
+            hidden activation (a trunk).
+
+    Returns:
+        The ``nn.Sequential``; with ``n_layers == 0`` and ``out_dim is None``, the identity.
+    """
+    layers: list[nn.Module] = []
+    width = in_dim
+    for _ in range(n_layers):
+        layers += [nn.Linear(width, hidden), nn.ReLU()]
+        width = hidden
+    if out_dim is not None:
+        layers.append(nn.Linear(width, out_dim))
+    return nn.Sequential(*layers)
+
+
+def mask_links(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Zero the padded links of ``x`` (``[B, N]`` or ``[B, N, F]``), whatever they hold.
+
+    Uses ``torch.where`` rather than a product, so NaN or inf in padded slots cannot leak, and the
+    gradient w.r.t. padded entries is exactly zero.
+    """
+    if x.dim() == mask.dim() + 1:
+        return torch.where(mask.unsqueeze(-1), x, torch.zeros((), dtype=x.dtype, device=x.device))
+    return torch.where(mask, x, torch.zeros((), dtype=x.dtype, device=x.device))
+
+
+def broadcast_globals(globals_: torch.Tensor, n_links: int) -> torch.Tensor:
+    """Repeat the per-arm features on every link: ``[B, G] -> [B, N, G]`` (a view)."""
+    return globals_.unsqueeze(1).expand(-1, n_links, -1)  # [B, N, G]
+
+
+Q_AGGREGATES: tuple[str, ...] = ("mean", "sum")
+"""Accepted ``q_aggregate`` values of the set-style critics (``gnn``, ``transformer``): ``"mean"``
+pools the link embeddings and maps the pooled vector to Q; ``"sum"`` maps each link's embedding to
+a value and sums them over the real links."""
+
+POSITION_DIM: int = 2
+"""Features added by :func:`link_position_features`."""
+
+
+def link_position_features(mask: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """Where each link sits in its arm: ``(i / n, 1 / n)`` with ``i`` its 1-based real-link index.
+
+    ``i`` counts real links only (``cumsum`` of the mask), so it does not depend on where padded
+    slots are; ``n`` is the arm's real link count. The pair identifies both the index and the arm
+    size for any ``n`` (the tip is ``i / n = 1``); padded slots get arbitrary finite values.
+
+    Args:
+        mask: ``[B, N]`` bool, True = real link.
+        dtype: floating dtype of the result.
+
+    Returns:
+        ``[B, N, 2]`` features.
+    """
+    index = mask.cumsum(dim=1).to(dtype)  # [B, N] 1-based index of real links
+    count = mask.sum(dim=1, keepdim=True).clamp(min=1).to(dtype)  # [B, 1]
+    inv = (1.0 / count).expand_as(index)  # [B, N]
+    return torch.stack((index * inv, inv), dim=-1)  # [B, N, 2]
+
+
+def masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean of ``x [B, N, D]`` over the real links of each row -> ``[B, D]``."""
+    total = mask_links(x, mask).sum(dim=1)  # [B, D]
+    count = mask.sum(dim=1, keepdim=True).clamp(min=1).to(x.dtype)  # [B, 1]
+    return total / count

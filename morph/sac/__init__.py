@@ -1,0 +1,39 @@
+"""The backbone-agnostic Soft Actor-Critic core.
+
+* :mod:`morph.sac.config`: :class:`SACConfig` and the update schedule :func:`updates_due`;
+* :mod:`morph.sac.distributions`: the masked tanh-squashed Gaussian;
+* :mod:`morph.sac.alpha`: the entropy temperature strategies;
+* :mod:`morph.sac.polyak`: target-network averaging;
+* :mod:`morph.sac.agent`: :class:`SACAgent` (acting, the update, the fine-tuning modes, state);
+* :mod:`morph.sac.benchmark`: ``python -m morph.sac.benchmark`` times an update and an act.
+"""
+
+from morph.sac.agent import FINETUNE_MODES, SACAgent, UpdateStats
+from morph.sac.alpha import Alpha, AutoAlpha, FixedAlpha, make_alpha, target_entropy
+from morph.sac.config import ALPHA_MODES, SACConfig, updates_due
+from morph.sac.distributions import (
+    PolicySample,
+    deterministic_action,
+    masked_tanh_gaussian_log_prob,
+    sample_masked_tanh_gaussian,
+)
+from morph.sac.polyak import polyak_update
+
+__all__ = [
+    "ALPHA_MODES",
+    "FINETUNE_MODES",
+    "Alpha",
+    "AutoAlpha",
+    "FixedAlpha",
+    "PolicySample",
+    "SACAgent",
+    "SACConfig",
+    "UpdateStats",
+    "deterministic_action",
+    "make_alpha",
+    "masked_tanh_gaussian_log_prob",
+    "polyak_update",
+    "sample_masked_tanh_gaussian",
+    "target_entropy",
+    "updates_due",
+]

@@ -1,0 +1,211 @@
+"""The entropy temperature alpha, as a small strategy object (after Tianshou's ``Alpha``).
+
+The target entropy is per *sample*: ``target_entropy_per_joint * n_real_joints(sample)``, so a
+batch that mixes 2-link and 4-link arms asks each sample for the entropy its own action dimension
+calls for (with the default ``-1.0``: -2 and -4 nats). The temperature loss of the learned modes is
+likewise per sample::
+
+    loss = -mean_b( log_alpha[group_b] * (log pi(a_b | s_b) + target_b).detach() )
+
+so alpha falls when the policy's entropy ``-log pi`` is above the target and rises when below.
+
+Modes (``SACConfig.alpha_mode``):
+
+* ``"auto-shared"`` (the default): one learned ``log alpha`` for every sample. Because the target
+  is normalised per joint, one temperature means the same thing for every link count; there is one
+  moving part instead of one per morphology, and the pooled batch gives it a low-variance gradient.
+* ``"auto-per-group"``: one learned ``log alpha`` per group id (the batch's ``group [B]``: the index
+  of the training morphology, or ``n_links - 1`` for a random sampler). Worth it when morphologies
+  differ strongly in difficulty, so that an easy arm can go greedy while a hard one keeps exploring.
+  Updated with :class:`torch.optim.SparseAdam` over an embedding table, so a group absent from a
+  batch is not moved at all (plain Adam would keep moving it on stale momentum).
+* ``"fixed"``: ``alpha = init_alpha`` for ever; no loss, no optimiser.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from abc import ABC, abstractmethod
+from typing import Any
+
+import torch
+from torch import nn
+
+from morph.sac.config import SACConfig
+
+
+def target_entropy(n_real: torch.Tensor, per_joint: float) -> torch.Tensor:
+    """Per-sample target entropy ``per_joint * n_real``: ``[B]`` float from ``n_real [B]``."""
+    return n_real.to(torch.get_default_dtype()) * per_joint  # [B]
+
+
+class Alpha(ABC):
+    """Entropy temperature strategy: one alpha per group, looked up per sample."""
+
+    mode: str
+    num_groups: int
+
+    @abstractmethod
+    def log_alpha(self) -> torch.Tensor:
+        """``log alpha`` per group, ``[num_groups]``, detached."""
+
+    def values(self) -> torch.Tensor:
+        """``alpha`` per group, ``[num_groups]``, detached."""
+        return self.log_alpha().exp()  # [G]
+
+    def per_sample(self, group: torch.Tensor) -> torch.Tensor:
+        """``alpha[group_b]`` for each sample: ``[B]`` from ``group [B]`` int64, detached."""
+        return self.values()[group]  # [B]
+
+    @abstractmethod
+    def update(
+        self, log_prob: torch.Tensor, n_real: torch.Tensor, group: torch.Tensor
+    ) -> torch.Tensor | None:
+        """One temperature step from the actor's ``log_prob [B]``; returns the loss (or None)."""
+
+    @abstractmethod
+    def state_dict(self) -> dict[str, Any]:
+        """Tensors and plain values only (loadable with ``torch.load(weights_only=True)``)."""
+
+    @abstractmethod
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` returned."""
+
+    def _check_state(self, state: dict[str, Any]) -> torch.Tensor:
+        if state.get("mode") != self.mode:
+            raise ValueError(
+                f"alpha state is for mode {state.get('mode')!r}; this agent uses {self.mode!r}"
+            )
+        log_alpha = state["log_alpha"]
+        if tuple(log_alpha.shape) != (self.num_groups,):
+            raise ValueError(
+                f"alpha state has {tuple(log_alpha.shape)} groups; this agent has {self.num_groups}"
+            )
+        return log_alpha
+
+
+class FixedAlpha(Alpha):
+    """A constant temperature (``alpha_mode="fixed"``)."""
+
+    mode = "fixed"
+
+    def __init__(self, alpha: float, num_groups: int = 1, device: torch.device | str = "cpu"):
+        """Args:
+        alpha: the temperature, > 0.
+        num_groups: how many group ids batches may carry.
+        device: where the value lives.
+        """
+        _check_args(alpha, num_groups)
+        self.num_groups = num_groups
+        self._log_alpha = torch.full((num_groups,), math.log(alpha), device=device)  # [G]
+
+    def log_alpha(self) -> torch.Tensor:
+        return self._log_alpha
+
+    def update(
+        self, log_prob: torch.Tensor, n_real: torch.Tensor, group: torch.Tensor
+    ) -> torch.Tensor | None:
+        return None
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"mode": self.mode, "log_alpha": self._log_alpha.detach().cpu().clone()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self._log_alpha.copy_(self._check_state(state))
+
+
+class AutoAlpha(Alpha):
+    """A learned temperature, shared by all samples or one per group."""
+
+    def __init__(
+        self,
+        *,
+        init_alpha: float,
+        target_entropy_per_joint: float,
+        lr: float,
+        num_groups: int = 1,
+        per_group: bool = False,
+        device: torch.device | str = "cpu",
+    ):
+        """Args:
+        init_alpha: starting temperature of every group, > 0.
+        target_entropy_per_joint: target entropy per real joint.
+        lr: learning rate of ``log alpha``.
+        num_groups: how many group ids batches may carry (any of them may be absent).
+        per_group: one temperature per group (``"auto-per-group"``) instead of one shared.
+        device: where ``log alpha`` lives.
+        """
+        _check_args(init_alpha, num_groups)
+        self.mode = "auto-per-group" if per_group else "auto-shared"
+        self.num_groups = num_groups
+        self.per_group = per_group
+        self.target_entropy_per_joint = float(target_entropy_per_joint)
+        rows = num_groups if per_group else 1
+        # An embedding table with sparse gradients: SparseAdam then moves only the rows a batch
+        # touched (see the module docstring). With one row it is plain (lazy) Adam.
+        # (from_pretrained: no random initialisation, so torch's global generator is not drawn.)
+        start = torch.full((rows, 1), math.log(init_alpha), device=device)  # [rows, 1]
+        self._table = nn.Embedding.from_pretrained(start, freeze=False, sparse=True)
+        self.optimizer = torch.optim.SparseAdam(self._table.parameters(), lr=lr)
+
+    def log_alpha(self) -> torch.Tensor:
+        weight = self._table.weight.detach()[:, 0]  # [rows]
+        return weight if self.per_group else weight.expand(self.num_groups)  # [G]
+
+    def _rows(self, group: torch.Tensor) -> torch.Tensor:
+        return group if self.per_group else torch.zeros_like(group)  # [B]
+
+    def loss(
+        self, log_prob: torch.Tensor, n_real: torch.Tensor, group: torch.Tensor
+    ) -> torch.Tensor:
+        """The temperature loss of the module docstring (differentiable w.r.t. ``log alpha``)."""
+        log_alpha = self._table(self._rows(group))[:, 0]  # [B]
+        target = target_entropy(n_real, self.target_entropy_per_joint).to(log_prob)  # [B]
+        return -(log_alpha * (log_prob + target).detach()).mean()
+
+    def update(
+        self, log_prob: torch.Tensor, n_real: torch.Tensor, group: torch.Tensor
+    ) -> torch.Tensor | None:
+        loss = self.loss(log_prob, n_real, group)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        return loss.detach()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "mode": self.mode,
+            "log_alpha": self.log_alpha().cpu().clone(),
+            "optimizer": self.optimizer.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        log_alpha = self._check_state(state)
+        with torch.no_grad():
+            rows = log_alpha if self.per_group else log_alpha[:1]
+            self._table.weight.copy_(rows[:, None])
+        # deepcopy: Optimizer.load_state_dict keeps the given moment tensors by reference, so an
+        # in-memory round trip would otherwise share (and double-update) them.
+        self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
+
+
+def make_alpha(config: SACConfig, num_groups: int, device: torch.device | str = "cpu") -> Alpha:
+    """The strategy ``config.alpha_mode`` names."""
+    if config.alpha_mode == "fixed":
+        return FixedAlpha(config.init_alpha, num_groups, device)
+    return AutoAlpha(
+        init_alpha=config.init_alpha,
+        target_entropy_per_joint=config.target_entropy_per_joint,
+        lr=config.alpha_lr,
+        num_groups=num_groups,
+        per_group=config.alpha_mode == "auto-per-group",
+        device=device,
+    )
+
+
+def _check_args(alpha: float, num_groups: int) -> None:
+    if not (isinstance(alpha, int | float) and math.isfinite(alpha) and alpha > 0):
+        raise ValueError(f"alpha must be a finite number > 0; got {alpha!r}")
+    if not isinstance(num_groups, int) or isinstance(num_groups, bool) or num_groups < 1:
+        raise ValueError(f"num_groups must be an int >= 1; got {num_groups!r}")

@@ -1,0 +1,130 @@
+"""Time :meth:`SACAgent.update` and :meth:`SACAgent.act` on synthetic batches.
+
+Usage::
+
+    python -m morph.sac.benchmark --backbone gru --preset default --batch-size 256 --n-max 4
+
+Prints one line per measurement: the median and the interquartile range over ``--repeats`` timed
+calls, after ``--warmup`` untimed ones. Nothing here runs at import time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import torch
+
+from morph.backbones.base import BackboneSpec
+from morph.buffer import Batch
+from morph.layout import GLOBAL_DIM, TOKEN_DIM
+from morph.sac.agent import SACAgent
+from morph.sac.config import SACConfig
+
+
+def synthetic_batch(
+    batch_size: int, n_max: int, *, seed: int = 0, device: torch.device | str = "cpu"
+) -> Batch:
+    """A random :class:`Batch` with link counts uniform in ``1..n_max`` (real links first)."""
+    gen = torch.Generator().manual_seed(seed)
+    n_links = torch.randint(1, n_max + 1, (batch_size,), generator=gen)  # [B]
+    mask = torch.arange(n_max)[None, :] < n_links[:, None]  # [B, N]
+    zero = torch.tensor(0.0)
+    tokens = torch.where(
+        mask[..., None], torch.randn(batch_size, n_max, TOKEN_DIM, generator=gen), zero
+    )
+    nxt = torch.where(
+        mask[..., None], torch.randn(batch_size, n_max, TOKEN_DIM, generator=gen), zero
+    )
+    actions = torch.where(mask, torch.rand(batch_size, n_max, generator=gen) * 2 - 1, zero)
+    batch = Batch(
+        tokens=tokens,  # [B, N, F]
+        mask=mask,  # [B, N]
+        globals=torch.rand(batch_size, GLOBAL_DIM, generator=gen),  # [B, G]
+        actions=actions,  # [B, N]
+        reward=torch.randn(batch_size, generator=gen),  # [B]
+        next_tokens=nxt,  # [B, N, F]
+        next_globals=torch.rand(batch_size, GLOBAL_DIM, generator=gen),  # [B, G]
+        terminated=torch.rand(batch_size, generator=gen) < 0.05,  # [B]
+        truncated=torch.rand(batch_size, generator=gen) < 0.05,  # [B]
+        group=n_links - 1,  # [B]
+    )
+    return batch.to(device)
+
+
+def time_calls(
+    fn: Callable[[], object], *, warmup: int, repeats: int, device: torch.device
+) -> list[float]:
+    """Seconds per call of ``fn`` (synchronising CUDA around each call)."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        start = time.perf_counter()
+        fn()
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        times.append(time.perf_counter() - start)
+    return times
+
+
+def _summary(name: str, times: list[float]) -> str:
+    q1, med, q3 = np.percentile(np.asarray(times) * 1e3, [25, 50, 75])
+    return f"{name}: median {med:.2f} ms (IQR {q1:.2f}-{q3:.2f} ms, n={len(times)})"
+
+
+def main(argv: Sequence[str] | None = None) -> list[str]:
+    """Run the benchmark; returns (and prints) the result lines."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--backbone", default="gru", help="registered backbone name")
+    p.add_argument("--preset", default="default", help="backbone preset")
+    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--n-max", type=int, default=4)
+    p.add_argument("--num-envs", type=int, default=16, help="K arms for the act() timing")
+    p.add_argument("--alpha-mode", default="auto-shared")
+    p.add_argument("--warmup", type=int, default=5)
+    p.add_argument("--repeats", type=int, default=30)
+    p.add_argument(
+        "--threads", type=int, default=None, help="torch.set_num_threads (default: keep)"
+    )
+    p.add_argument("--device", default="cpu")
+    args = p.parse_args(argv)
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=args.n_max)
+    config = SACConfig(batch_size=args.batch_size, alpha_mode=args.alpha_mode)
+    agent = SACAgent(
+        args.backbone, spec, args.preset, config, num_groups=args.n_max, device=device, seed=0
+    )
+    batch = synthetic_batch(args.batch_size, args.n_max, device=device)
+    obs = synthetic_batch(args.num_envs, args.n_max, seed=1, device=device)
+    counts = agent.parameter_counts()
+    lines = [
+        f"{args.backbone}/{args.preset} on {device} ({torch.get_num_threads()} threads), "
+        f"batch {args.batch_size}, n_max {args.n_max}, actor {counts['actor']} / critic "
+        f"{counts['critic']} parameters"
+    ]
+    update = time_calls(
+        lambda: agent.update(batch), warmup=args.warmup, repeats=args.repeats, device=device
+    )
+    act = time_calls(
+        lambda: agent.act(obs.tokens, obs.mask, obs.globals),
+        warmup=args.warmup,
+        repeats=args.repeats,
+        device=device,
+    )
+    lines.append(_summary("update", update) + f", {1.0 / statistics.median(update):.1f} updates/s")
+    lines.append(_summary(f"act (K={args.num_envs})", act))
+    for line in lines:
+        print(line)
+    return lines
+
+
+if __name__ == "__main__":
+    main()

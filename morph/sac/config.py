@@ -1,0 +1,151 @@
+"""Hyper-parameters of the SAC core, as one frozen dataclass.
+
+Counting convention: a *vector-env step* advances K arms at once and yields K transitions; one
+transition is one *arm-step*. Every count here (``buffer_size``, ``learning_starts``) and the update
+ratio ``updates_per_step`` are per arm-step, so a run means the same thing whatever K is: with
+``updates_per_step = 0.25`` and K = 8 arms, each vector-env step earns 2 gradient updates.
+:func:`updates_due` turns the arm-step count into the number of updates owed, without state, so a
+resumed run keeps exactly the same schedule.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Literal
+
+from morph.backbones.base import LOG_STD_BOUNDS
+
+AlphaMode = Literal["auto-shared", "auto-per-group", "fixed"]
+ALPHA_MODES: tuple[str, ...] = ("auto-shared", "auto-per-group", "fixed")
+"""Accepted values of :attr:`SACConfig.alpha_mode` (see :mod:`morph.sac.alpha`)."""
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """Soft Actor-Critic hyper-parameters (defaults follow Haarnoja et al. 2018 / CleanRL)."""
+
+    gamma: float = 0.99
+    """Discount factor, in ``[0, 1)``."""
+
+    tau: float = 0.005
+    """Polyak coefficient of the target critics, in ``(0, 1]``:
+    ``target += tau * (online - target)``."""
+
+    actor_lr: float = 3e-4
+    """Adam learning rate of the actor."""
+
+    critic_lr: float = 3e-4
+    """Adam learning rate of the two critics (one optimiser over both)."""
+
+    alpha_lr: float = 3e-4
+    """Adam learning rate of ``log alpha`` (unused when ``alpha_mode == "fixed"``)."""
+
+    batch_size: int = 256
+    """Transitions per gradient update."""
+
+    buffer_size: int = 1_000_000
+    """Replay capacity in transitions (arm-steps)."""
+
+    learning_starts: int = 5_000
+    """Arm-steps collected (with uniform random actions, by the trainer) before the first update."""
+
+    updates_per_step: float = 1.0
+    """Gradient updates per arm-step (not per vector-env step); fractions allowed (``0.125``)."""
+
+    init_alpha: float = 1.0
+    """Initial entropy temperature (every group starts here); the value used in ``"fixed"`` mode."""
+
+    alpha_mode: AlphaMode = "auto-shared"
+    """``"auto-shared"`` (one learned alpha), ``"auto-per-group"`` (one per training morphology
+    group) or ``"fixed"`` (``init_alpha`` for ever). See :mod:`morph.sac.alpha`."""
+
+    target_entropy_per_joint: float = -1.0
+    """Target entropy per real joint; a sample's target is this times its number of real links."""
+
+    log_std_min: float = LOG_STD_BOUNDS[0]
+    """Lower clamp of the actor's raw ``log_std`` (default -5: std 0.0067 in pre-tanh units)."""
+
+    log_std_max: float = LOG_STD_BOUNDS[1]
+    """Upper clamp of the actor's raw ``log_std`` (default 2: std 7.4)."""
+
+    target_update_interval: int = 1
+    """Gradient updates between two Polyak updates of the target critics."""
+
+    max_grad_norm: float | None = None
+    """If set, clip the global gradient norm of each optimiser's parameters to this value."""
+
+    def __post_init__(self) -> None:
+        _check_real("gamma", self.gamma)
+        if not 0.0 <= self.gamma < 1.0:
+            raise ValueError(f"gamma must be in [0, 1); got {self.gamma}")
+        _check_real("tau", self.tau)
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"tau must be in (0, 1]; got {self.tau}")
+        for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "updates_per_step"):
+            value = getattr(self, name)
+            _check_real(name, value)
+            if not value > 0.0:
+                raise ValueError(f"{name} must be > 0; got {value}")
+        for name, low in (
+            ("batch_size", 1),
+            ("buffer_size", 1),
+            ("learning_starts", 0),
+            ("target_update_interval", 1),
+        ):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise ValueError(f"{name} must be an int; got {value!r} ({type(value).__name__})")
+            if value < low:
+                raise ValueError(f"{name} must be >= {low}; got {value}")
+        if self.alpha_mode not in ALPHA_MODES:
+            raise ValueError(f"alpha_mode must be one of {ALPHA_MODES}; got {self.alpha_mode!r}")
+        _check_real("target_entropy_per_joint", self.target_entropy_per_joint)
+        _check_real("log_std_min", self.log_std_min)
+        _check_real("log_std_max", self.log_std_max)
+        if not self.log_std_min < self.log_std_max:
+            raise ValueError(
+                f"log_std_min must be < log_std_max; got {self.log_std_min} >= {self.log_std_max}"
+            )
+        if self.max_grad_norm is not None:
+            _check_real("max_grad_norm", self.max_grad_norm)
+            if not self.max_grad_norm > 0.0:
+                raise ValueError(f"max_grad_norm must be > 0 or None; got {self.max_grad_norm}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain ``dict`` of the fields (for ``config.json`` and checkpoints)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SACConfig:
+        """Inverse of :meth:`to_dict`; unknown keys are an error, missing keys take defaults."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(
+                f"unknown SACConfig field(s) {unknown}; expected some of {sorted(known)}"
+            )
+        return cls(**data)
+
+
+def updates_due(config: SACConfig, arm_steps: int) -> int:
+    """Total gradient updates owed after ``arm_steps`` arm-steps (transitions collected so far).
+
+    Every transition numbered ``t >= max(learning_starts, 1)`` (counting from 1) earns
+    ``updates_per_step`` updates, so the owed total is ``floor((arm_steps - start + 1) *
+    updates_per_step)`` with ``start = max(learning_starts, 1)`` (and a 1e-9 slack against float
+    round-off such as ``100 * 0.29 = 28.999...``). After each vector-env step the trainer runs
+    ``updates_due(cfg, steps) - agent.num_updates`` updates; being a pure function of the count,
+    the schedule survives a resume unchanged.
+    """
+    if not isinstance(arm_steps, int) or isinstance(arm_steps, bool) or arm_steps < 0:
+        raise ValueError(f"arm_steps must be an int >= 0; got {arm_steps!r}")
+    start = max(config.learning_starts, 1)
+    if arm_steps < start:
+        return 0
+    return math.floor((arm_steps - start + 1) * config.updates_per_step + 1e-9)
+
+
+def _check_real(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number; got {value!r}")

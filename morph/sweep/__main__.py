@@ -1,0 +1,88 @@
+"""``python -m morph.sweep baselines/NAME.yaml``: expand a sweep YAML and run it.
+
+Example::
+
+    python -m morph.sweep baselines/a_transfer_2+4_to_3.yaml --size smoke --workers 2
+    python -m morph.sweep baselines/e_backbones.yaml --executor ray --address auto
+    python -m morph.sweep baselines/d_domain_randomisation.yaml --dry-run
+
+Exit status: 0 when every run of the sweep is done, 1 when some failed or were skipped, 2 for a
+bad YAML or bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from morph.sweep.executors import EXECUTORS, make_executor
+from morph.sweep.index import INDEX_CSV, STATUS_DONE
+from morph.sweep.runner import plan, run_sweep, summarise
+from morph.sweep.spec import DEFAULT_SIZE, load_sweep
+
+DEFAULT_ROOT: str = "runs"
+"""Run root used without ``--root``."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line parser."""
+    p = argparse.ArgumentParser(
+        prog="python -m morph.sweep",
+        description="Expand a sweep YAML (grid x stages) into runs and execute them idempotently.",
+    )
+    p.add_argument("yaml", type=Path, help="experiment or composite YAML, e.g. baselines/a_*.yaml")
+    p.add_argument("--executor", choices=sorted(EXECUTORS), default="local", help="where runs execute (default local: a process pool)")
+    p.add_argument("--workers", type=int, default=None, help="runs at once (local) or CPUs of a local Ray; default: the CPU count")
+    p.add_argument("--address", default=None, help="join this Ray cluster (ray executor), e.g. 'auto' or 'ray://host:10001'")
+    p.add_argument("--size", default=DEFAULT_SIZE, help=f"a size of the YAML, e.g. smoke or full (default {DEFAULT_SIZE})")
+    p.add_argument("--root", type=Path, default=Path(DEFAULT_ROOT), help=f"run root (default {DEFAULT_ROOT}/)")
+    p.add_argument("--retry-failed", action="store_true", help="rerun runs that failed before (not-yet-run runs always run)")
+    p.add_argument("--dry-run", action="store_true", help="print the runs and what would happen; run and write nothing")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        sweep = load_sweep(args.yaml, size=args.size)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.workers < 1:
+        print(f"error: --workers must be >= 1; got {args.workers}", file=sys.stderr)
+        return 2
+    if args.dry_run:
+        planned = plan(sweep, args.root, retry_failed=args.retry_failed)
+        for p in planned:
+            action = ("resume" if p.resume else "run") if p.due else p.record.status
+            print(f"{action:8s} {p.spec.run_id}")
+            if p.due:
+                print(f"         python -m {p.spec.program} {' '.join(p.record.args)}")
+        due = sum(p.due for p in planned)
+        print(f"{len(planned)} runs ({sweep.name}, size {sweep.size}): {due} to run, {len(planned) - due} not")
+        return 0
+    try:
+        executor = make_executor(args.executor, workers=args.workers, address=args.address)
+    except (ValueError, ImportError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    try:
+        records = run_sweep(sweep, args.root, executor, retry_failed=args.retry_failed, progress=not args.no_progress)
+    finally:
+        executor.close()
+    counts = summarise(records)
+    index = args.root.absolute() / sweep.name / INDEX_CSV
+    print(f"{sweep.name} ({sweep.size}): " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + f"; index {index}")
+    for rec in records:
+        if rec.status != STATUS_DONE:
+            first = rec.error.splitlines()[0] if rec.error else rec.note
+            print(f"  {rec.status}: {rec.run_id}: {first}", file=sys.stderr)
+    return 0 if counts.get(STATUS_DONE, 0) == len(records) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,154 @@
+"""Executors: where jobs run. ``local`` (a pool of subprocesses) or ``ray`` (one Ray task a run).
+
+Both have the same three methods: :meth:`submit` a job, :meth:`wait_any` for at least one to
+finish, :meth:`close`. The scheduler in :mod:`morph.sweep.runner` only talks to that interface;
+a new executor is one new class and one entry of :data:`EXECUTORS`.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import os
+from collections.abc import Callable
+from typing import Any, Protocol
+
+from morph.sweep.jobs import Job, JobResult, run_job
+
+
+class Executor(Protocol):
+    """Runs jobs concurrently."""
+
+    def submit(self, job: Job) -> None:
+        """Queue ``job``; it starts when the executor has room."""
+
+    def wait_any(self) -> list[JobResult]:
+        """Block until at least one submitted job has finished; return the finished ones."""
+
+    def close(self) -> None:
+        """Cancel what has not started and release the workers."""
+
+
+def default_workers() -> int:
+    """The default concurrency: the number of CPUs of this machine."""
+    return max(1, os.cpu_count() or 1)
+
+
+class LocalExecutor:
+    """A pool of ``workers`` threads, each supervising one subprocess of the training program.
+
+    Each run is its own process, so a segfault or an out-of-memory kill fails that run only.
+
+    Args:
+        workers: number of runs at once (default: the CPU count).
+    """
+
+    def __init__(self, workers: int | None = None) -> None:
+        workers = default_workers() if workers is None else workers
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1; got {workers}")
+        self.workers = workers
+        self._pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="sweep")
+        self._futures: dict[cf.Future[JobResult], str] = {}
+
+    def submit(self, job: Job) -> None:
+        """Queue ``job``."""
+        self._futures[self._pool.submit(run_job, job)] = job.run_id
+
+    def wait_any(self) -> list[JobResult]:
+        """Block until at least one job has finished."""
+        if not self._futures:
+            return []
+        done, _ = cf.wait(list(self._futures), return_when=cf.FIRST_COMPLETED)
+        results = []
+        for fut in done:
+            run_id = self._futures.pop(fut)
+            try:
+                results.append(fut.result())
+            except Exception as exc:  # run_job catches its own errors; this is a bug guard
+                results.append(JobResult(run_id, False, None, 0.0, f"executor error: {exc!r}"))
+        return results
+
+    def close(self) -> None:
+        """Cancel queued jobs; running subprocesses are waited for."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._futures.clear()
+
+
+class RayExecutor:
+    """Each run one Ray task asking for its ``cpus``/``gpus``; the task runs the subprocess.
+
+    Args:
+        workers: CPUs of the local Ray started when ``address`` is ``None`` (default: the CPU
+            count); ignored when joining a cluster.
+        address: a Ray cluster to join (``ray.init(address=...)``); the run root must then be a
+            file system all nodes share.
+        ray_init_kwargs: extra keyword arguments of ``ray.init``.
+    """
+
+    def __init__(
+        self,
+        workers: int | None = None,
+        address: str | None = None,
+        **ray_init_kwargs: Any,
+    ) -> None:
+        try:
+            import ray
+        except ImportError as err:
+            raise ImportError(
+                "the ray executor needs Ray: pip install 'ray[default]>=2.9' (or the 'ray' extra)"
+            ) from err
+        self._ray = ray
+        if address is not None:
+            ray.init(address=address, **ray_init_kwargs)
+        else:
+            cpus = default_workers() if workers is None else workers
+            if cpus < 1:
+                raise ValueError(f"workers must be >= 1; got {cpus}")
+            kwargs = {"include_dashboard": False, **ray_init_kwargs}
+            ray.init(num_cpus=cpus, **kwargs)
+        self._remote = ray.remote(run_job)
+        self._refs: dict[Any, str] = {}
+
+    def submit(self, job: Job) -> None:
+        """Start ``job`` as a task with ``num_cpus=job.cpus, num_gpus=job.gpus``."""
+        ref = self._remote.options(num_cpus=job.cpus, num_gpus=job.gpus, max_retries=0).remote(job)
+        self._refs[ref] = job.run_id
+
+    def wait_any(self) -> list[JobResult]:
+        """Block until at least one task has finished."""
+        if not self._refs:
+            return []
+        ready, _ = self._ray.wait(list(self._refs), num_returns=1)
+        results = []
+        for ref in ready:
+            run_id = self._refs.pop(ref)
+            try:
+                results.append(self._ray.get(ref))
+            except Exception as exc:  # the worker died, the node was lost
+                results.append(JobResult(run_id, False, None, 0.0, f"ray task error: {exc!r}"))
+        return results
+
+    def close(self) -> None:
+        """Cancel unfinished tasks and shut the Ray connection down."""
+        for ref in list(self._refs):
+            try:
+                self._ray.cancel(ref, force=True)
+            except Exception:  # already finished or lost: nothing to cancel
+                pass
+        self._refs.clear()
+        self._ray.shutdown()
+
+
+EXECUTORS: dict[str, Callable[..., Executor]] = {"local": LocalExecutor, "ray": RayExecutor}
+"""Executor factories by ``--executor`` name."""
+
+
+def make_executor(name: str, *, workers: int | None = None, address: str | None = None) -> Executor:
+    """Build the executor ``name`` (a key of :data:`EXECUTORS`)."""
+    if name not in EXECUTORS:
+        raise ValueError(f"unknown executor {name!r}; expected one of {sorted(EXECUTORS)}")
+    if name == "local":
+        if address is not None:
+            raise ValueError("--address is for the ray executor; the local executor runs here")
+        return LocalExecutor(workers)
+    return EXECUTORS[name](workers=workers, address=address)

@@ -1,0 +1,162 @@
+"""One run as a subprocess of the training program: what both executors execute.
+
+The program runs as ``[sys.executable, "-m", program, *args]`` (``sys.executable`` of the process
+that executes the job: the sweep itself, or a Ray worker), with its stdout and stderr appended to
+``stdout.log`` and ``stderr.log`` in the run directory. A run fails when the program exits non-zero
+or exits 0 without writing ``done.json``; the failure is written to ``error.txt`` (exit code and the
+tail of this attempt's stderr). A crash of the program cannot take the sweep down.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from morph.run_dir import (
+    CONFIG_FILE,
+    DONE_FILE,
+    EVAL_FILE,
+    METRICS_FILE,
+    atomic_write_bytes,
+    atomic_write_json,
+)
+
+ERROR_FILE: str = "error.txt"
+"""Written to the run directory when a run fails: the exit code and the stderr tail."""
+
+SWEEP_FILE: str = "sweep.json"
+"""Written to the run directory before the program starts: run id, hash input and command."""
+
+STDOUT_FILE: str = "stdout.log"
+"""The program's stdout, appended over attempts."""
+
+STDERR_FILE: str = "stderr.log"
+"""The program's stderr, appended over attempts."""
+
+STDERR_TAIL_LINES: int = 40
+"""Lines of stderr kept in ``error.txt`` and the index."""
+
+STDERR_TAIL_CHARS: int = 4_000
+"""Upper bound on the characters of that tail."""
+
+STALE_FILES: tuple[str, ...] = (CONFIG_FILE, METRICS_FILE, EVAL_FILE)
+"""Outputs of a failed attempt removed before a fresh start (it wrote no checkpoint)."""
+
+PREVIOUS_ERROR_FILE: str = "error.previous.txt"
+"""Where the ``error.txt`` of the attempt before the current one is kept."""
+
+THREAD_ENV_VARS: tuple[str, ...] = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""Set to the run's CPU count unless already set, so parallel runs do not oversubscribe cores."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """Everything needed to execute one run, picklable (Ray ships it to a worker).
+
+    Attributes:
+        run_id: the run id (``<experiment>/<stage>/<name>-<hash8>``).
+        run_dir: absolute run directory.
+        program: module run as ``python -m program``.
+        args: the program's arguments.
+        cwd: working directory of the program (the sweep's, so relative paths keep their meaning).
+        env: extra environment variables.
+        cpus: CPUs requested (sets the thread variables and the Ray ``num_cpus``).
+        gpus: GPUs requested (the Ray ``num_gpus``).
+        fresh: a start from scratch (not ``--resume``): outputs of an earlier failed attempt
+            (:data:`STALE_FILES`) are removed first, since the program refuses a directory that
+            already holds a run; its logs are kept and its ``error.txt`` becomes
+            ``error.previous.txt``.
+        metadata: written to ``sweep.json`` before the program starts.
+    """
+
+    run_id: str
+    run_dir: str
+    program: str
+    args: tuple[str, ...]
+    cwd: str
+    env: Mapping[str, str] = field(default_factory=dict)
+    cpus: float = 1.0
+    gpus: float = 0.0
+    fresh: bool = True
+    metadata: Mapping[str, object] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class JobResult:
+    """How a job ended.
+
+    Attributes:
+        run_id: the job's run id.
+        ok: whether the program exited 0 and wrote ``done.json``.
+        exit_code: the program's exit code (``None`` if it never started).
+        wall_time_s: seconds from start to exit.
+        error: ``None`` on success; else the exit code and the stderr tail.
+    """
+
+    run_id: str
+    ok: bool
+    exit_code: int | None
+    wall_time_s: float
+    error: str | None = None
+
+
+def _tail(path: Path, offset: int) -> str:
+    try:
+        with path.open("rb") as f:
+            f.seek(offset)
+            data = f.read()
+    except OSError:
+        return ""
+    lines = data.decode(errors="replace").splitlines()[-STDERR_TAIL_LINES:]
+    return "\n".join(lines)[-STDERR_TAIL_CHARS:]
+
+
+def run_job(job: Job) -> JobResult:
+    """Execute ``job`` and record its outcome in the run directory; never raises for a failed run.
+
+    Returns:
+        The :class:`JobResult`; a failure is also written to ``error.txt``.
+    """
+    run_dir = Path(job.run_dir)
+    start = time.monotonic()
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        if (run_dir / ERROR_FILE).exists():
+            os.replace(run_dir / ERROR_FILE, run_dir / PREVIOUS_ERROR_FILE)
+        if job.fresh:
+            for name in STALE_FILES:
+                (run_dir / name).unlink(missing_ok=True)
+        command = [sys.executable, "-m", job.program, *job.args]
+        atomic_write_json(run_dir / SWEEP_FILE, {**job.metadata, "command": command})
+        env = dict(os.environ)
+        env.update(job.env)
+        for var in THREAD_ENV_VARS:
+            if var not in job.env and var not in os.environ:
+                env[var] = str(max(1, int(job.cpus)))
+        stderr_path = run_dir / STDERR_FILE
+        offset = stderr_path.stat().st_size if stderr_path.exists() else 0
+        with (run_dir / STDOUT_FILE).open("ab") as out, stderr_path.open("ab") as err:
+            proc = subprocess.run(command, stdout=out, stderr=err, env=env, cwd=job.cwd, check=False)
+        wall = time.monotonic() - start
+        if proc.returncode != 0:
+            tail = _tail(stderr_path, offset)
+            error = f"exit code {proc.returncode}\n{tail}".rstrip()
+        elif not (run_dir / DONE_FILE).exists():
+            error = f"exit code 0 but {DONE_FILE} was not written\n{_tail(stderr_path, offset)}".rstrip()
+        else:
+            return JobResult(job.run_id, True, 0, wall)
+        exit_code: int | None = proc.returncode
+    except Exception as exc:  # an OSError launching it, a full disk: still one failed run
+        wall = time.monotonic() - start
+        error = f"could not run the program: {type(exc).__name__}: {exc}"
+        exit_code = None
+    try:
+        atomic_write_bytes(run_dir / ERROR_FILE, (error + "\n").encode())
+    except OSError:
+        pass
+    return JobResult(job.run_id, False, exit_code, wall, error)

@@ -1,0 +1,248 @@
+"""The scheduler: plan a sweep against what is on disk, run what is due, keep the index current.
+
+Planning (:func:`plan`), for each run in dependency order:
+
+* ``done.json`` exists: ``done``, not rerun;
+* ``error.txt`` exists (a failed earlier attempt): ``failed``, rerun only with ``retry_failed``;
+* otherwise: due (with ``--resume`` when ``checkpoint.pt`` is there, i.e. it was interrupted).
+
+Running (:func:`run_sweep`): a due run starts as soon as its dependency is ``done`` (so a
+fine-tune can start while other pretraining runs are still going); a run whose dependency failed,
+or was itself skipped, becomes ``skipped-dependency-failed``. Every change is written to the
+index at once, so a killed sweep leaves an index that is true up to the kill.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from tqdm import tqdm
+
+from morph.run_dir import CHECKPOINT_FILE, DONE_FILE
+from morph.sweep.executors import Executor
+from morph.sweep.index import (
+    STATUS_DONE,
+    STATUS_FAILED,
+    STATUS_PENDING,
+    STATUS_SKIPPED,
+    RunRecord,
+    read_index,
+    write_index,
+)
+from morph.sweep.jobs import ERROR_FILE, Job, JobResult
+from morph.sweep.spec import RunSpec, Sweep
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """A run and what the sweep will do with it.
+
+    Attributes:
+        spec: the run.
+        record: its index row as planned (``done``, ``failed`` or ``pending``).
+        due: whether it will be started (if its dependency finishes).
+        resume: whether it restarts from its own checkpoint.
+    """
+
+    spec: RunSpec
+    record: RunRecord
+    due: bool
+    resume: bool
+
+
+def _now() -> str:
+    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _previous(root: Path, experiments: Sequence[str]) -> dict[str, RunRecord]:
+    out: dict[str, RunRecord] = {}
+    for exp in experiments:
+        for rec in read_index(root / exp):
+            out[rec.run_id] = rec
+    return out
+
+
+def plan(sweep: Sweep, root: str | Path, *, retry_failed: bool = False) -> list[PlannedRun]:
+    """What :func:`run_sweep` would do, from the files under ``root``; writes nothing."""
+    root = Path(root).absolute()
+    previous = _previous(root, sweep.experiments)
+    planned = []
+    for spec in sweep.runs:
+        run_dir = spec.run_dir(root)
+        resume = (run_dir / CHECKPOINT_FILE).exists()
+        record = RunRecord(
+            run_id=spec.run_id,
+            experiment=spec.experiment,
+            stage=spec.stage,
+            name=spec.name,
+            status=STATUS_PENDING,
+            run_dir=str(run_dir),
+            init_from=spec.init_from or "",
+            args=spec.command_args(root, resume=resume),
+            tags=dict(spec.tags),
+        )
+        prev = previous.get(spec.run_id)
+        if prev is not None:
+            record.exit_code, record.wall_time_s = prev.exit_code, prev.wall_time_s
+        due = False
+        if (run_dir / DONE_FILE).exists():
+            record.status, record.note = STATUS_DONE, "already done"
+            record.args = spec.command_args(root)
+        elif (run_dir / ERROR_FILE).exists():
+            record.error = (run_dir / ERROR_FILE).read_text().strip()
+            record.status = STATUS_FAILED
+            record.note = "to retry" if retry_failed else "failed earlier (use --retry-failed)"
+            due = retry_failed
+        else:
+            record.note = "to resume" if resume else "to run"
+            due = True
+        if due:
+            record.status = STATUS_PENDING
+        planned.append(PlannedRun(spec, record, due, resume))
+    return planned
+
+
+def _job(spec: RunSpec, root: Path, resume: bool, cwd: str) -> Job:
+    return Job(
+        run_id=spec.run_id,
+        run_dir=str(spec.run_dir(root)),
+        program=spec.program,
+        args=tuple(spec.command_args(root, resume=resume)),
+        cwd=cwd,
+        env=dict(spec.env),
+        cpus=spec.resources.cpus,
+        gpus=spec.resources.gpus,
+        fresh=not resume,
+        metadata={"run_id": spec.run_id, "hash": spec.hash, "hash_input": spec.hash_input()},
+    )
+
+
+class _Progress:
+    def __init__(self, total: int, name: str, enabled: bool) -> None:
+        self.counts = {"done": 0, "failed": 0, "skipped": 0}
+        self.bar = tqdm(total=total, desc=name, unit="run", disable=not enabled, file=sys.stderr)
+
+    def count(self, status: str) -> None:
+        key = {STATUS_DONE: "done", STATUS_FAILED: "failed", STATUS_SKIPPED: "skipped"}[status]
+        self.counts[key] += 1
+        self.bar.update(1)
+        self.bar.set_postfix(self.counts, refresh=True)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def run_sweep(
+    sweep: Sweep,
+    root: str | Path,
+    executor: Executor,
+    *,
+    retry_failed: bool = False,
+    progress: bool = True,
+) -> list[RunRecord]:
+    """Run the due runs of ``sweep`` on ``executor`` and write the indices.
+
+    Args:
+        sweep: the expanded sweep.
+        root: the run root; run directories are ``root/<run_id>``.
+        executor: where jobs run (it is not closed here).
+        retry_failed: rerun runs that failed in an earlier sweep.
+        progress: show a tqdm bar on stderr (done/failed/skipped).
+
+    Returns:
+        The index rows of every run of the sweep, in sweep order.
+    """
+    root = Path(root).absolute()
+    cwd = os.getcwd()
+    planned = {p.spec.run_id: p for p in plan(sweep, root, retry_failed=retry_failed)}
+    records: dict[str, RunRecord] = {rid: replace(p.record) for rid, p in planned.items()}
+    for rec in records.values():
+        rec.updated_at = rec.updated_at or _now()
+    due = [rid for rid, p in planned.items() if p.due]
+    bar = _Progress(len(records), sweep.name, progress)
+    for rec in records.values():
+        if rec.run_id not in due:
+            bar.count(rec.status)
+
+    def save() -> None:
+        by_exp: dict[str, list[RunRecord]] = {}
+        for rec in records.values():
+            by_exp.setdefault(rec.experiment, []).append(rec)
+        for exp, recs in by_exp.items():
+            write_index(root / exp, recs)
+        if sweep.name not in by_exp:
+            write_index(root / sweep.name, records.values())
+
+    def finish(rid: str, status: str, **changes: object) -> None:
+        rec = records[rid]
+        rec.status = status
+        for key, value in changes.items():
+            setattr(rec, key, value)
+        rec.updated_at = _now()
+        bar.count(status)
+
+    waiting = list(due)
+    running: set[str] = set()
+    try:
+        save()
+        while True:
+            changed = True
+            while changed:
+                changed = False
+                for rid in list(waiting):
+                    spec = planned[rid].spec
+                    dep = spec.init_from if spec.init_kind == "run" else None
+                    dep_status = STATUS_DONE
+                    if dep is not None:
+                        dep_status = records[dep].status if dep in records else STATUS_FAILED
+                    if dep_status in (STATUS_FAILED, STATUS_SKIPPED):
+                        waiting.remove(rid)
+                        finish(rid, STATUS_SKIPPED, note=f"dependency {dep} {dep_status}", error="")
+                        changed = True
+                    elif dep_status == STATUS_DONE:
+                        waiting.remove(rid)
+                        ckpt = spec.checkpoint_arg(root)
+                        if ckpt is not None and not Path(cwd, ckpt).exists():
+                            finish(rid, STATUS_FAILED, error=f"init_from checkpoint {ckpt} does not exist", note="not started")
+                        else:
+                            executor.submit(_job(spec, root, planned[rid].resume, cwd))
+                            running.add(rid)
+                            records[rid].note = "running"
+                        changed = True
+            if changed or not running:
+                save()
+            if not running:
+                break
+            for result in executor.wait_any():
+                running.discard(result.run_id)
+                _record_result(records[result.run_id], result, planned[result.run_id].resume)
+                bar.count(records[result.run_id].status)
+            save()
+    finally:
+        bar.close()
+        save()
+    return [records[r.run_id] for r in sweep.runs]
+
+
+def _record_result(rec: RunRecord, result: JobResult, resumed: bool) -> None:
+    rec.note = "resumed" if resumed else "ran"
+    rec.exit_code = result.exit_code
+    rec.wall_time_s = round(result.wall_time_s, 3)
+    rec.updated_at = _now()
+    if result.ok:
+        rec.status, rec.error = STATUS_DONE, ""
+    else:
+        rec.status, rec.error = STATUS_FAILED, result.error or "failed"
+
+
+def summarise(records: Sequence[RunRecord]) -> Mapping[str, int]:
+    """Count records by status."""
+    counts: dict[str, int] = {}
+    for rec in records:
+        counts[rec.status] = counts.get(rec.status, 0) + 1
+    return counts

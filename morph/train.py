@@ -1,0 +1,445 @@
+"""Train one SAC agent over one or more arm morphologies: ``python -m morph.train --backbone gru``.
+
+With no other flag this runs the paper's headline experiment at a CPU-sized budget: one agent
+trained on a 2-link and a 4-link arm together (``1-1`` and ``env1``), evaluated on both and,
+zero-shot, on the 3-link arm ``env4``; it ends by printing the success rate per morphology.
+
+The loop (explicit, one place):
+
+1. act: uniform random unit actions until ``sac.learning_starts`` arm-steps (or the pretrained
+   policy when fine-tuning with ``--init-from``), then samples of the policy;
+2. step the K arms (actions scaled by ``THETA_MAX`` into radians); store the transitions, with
+   ``final_obs`` as the next state of arms whose episode just ended;
+3. run the gradient updates owed (:func:`morph.sac.config.updates_due`, per arm-step);
+4. log, evaluate, checkpoint on their schedules.
+
+A killed run resumes with ``--resume``: the checkpoint holds the networks, optimisers, log alpha,
+the replay buffer (unless ``--no-save-buffer``), every RNG state, the envs' state and the counters;
+``metrics.csv`` rows written after that checkpoint are dropped so none is duplicated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+import morph
+from morph.backbones import get_backbone
+from morph.backbones.base import BackboneSpec
+from morph.buffer import ReplayBuffer
+from morph.checkpoint import capture_rng_state, load_checkpoint, restore_rng_state, save_checkpoint
+from morph.config import FINETUNE_MODES, RunLayout, TrainConfig, apply_overrides, split_specs
+from morph.envs import MultiMorphologyVectorEnv
+from morph.evaluation import EvalResult, evaluate_policy, format_table
+from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
+from morph.morphology import THETA_MAX
+from morph.run_dir import (
+    CHECKPOINT_FILE,
+    CONFIG_FILE,
+    DONE_FILE,
+    EVAL_FILE,
+    METRICS_FILE,
+    MetricsWriter,
+    atomic_write_json,
+    read_json,
+    write_eval_csv,
+)
+from morph.sac import SACAgent, SACConfig, updates_due
+
+CHECKPOINT_FORMAT = 1
+LOG_EVERY_UPDATES_MIN = 1_000  # arm-steps between two rows of training metrics
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    d = TrainConfig()
+    p = argparse.ArgumentParser(
+        prog="python -m morph.train",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--backbone", default=d.backbone, help="registered backbone name")
+    p.add_argument("--preset", default=d.preset, help="backbone preset (default, tiny, paper)")
+    p.add_argument("--envs", default=",".join(d.envs), help="training morphologies: specs or one sampler")
+    p.add_argument("--eval-envs", default=",".join(d.eval_envs), help="evaluation morphologies")
+    p.add_argument("--total-steps", type=int, default=d.total_steps, help="env steps over all arms")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<backbone>-s<seed>-<time>")
+    p.add_argument("--num-envs", type=int, default=d.num_envs, help="arms stepped together (0: 2 per training morphology)")
+    p.add_argument("--updates-per-step", type=float, default=None, help="gradient updates per arm-step (sac.updates_per_step)")
+    p.add_argument("--eval-every", type=int, default=d.eval_every)
+    p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
+    p.add_argument("--final-eval-episodes", type=int, default=d.final_eval_episodes)
+    p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
+    p.add_argument("--no-save-buffer", action="store_true", help="leave the replay buffer out of checkpoints")
+    p.add_argument("--device", default=d.device, help="cpu or cuda")
+    p.add_argument("--n-max", type=int, default=d.n_max, help="largest link count the networks accept (0: from the envs)")
+    p.add_argument("--init-from", default=None, help="checkpoint (or run dir) to fine-tune from")
+    p.add_argument("--finetune", default=d.finetune, choices=FINETUNE_MODES)
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="sac.FIELD=V or backbone.FIELD=V (repeatable)")
+    p.add_argument("--tag", dest="tags", action="append", default=[], metavar="KEY=VALUE", help="label stored in config.json (repeatable)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """Turn parsed arguments into a :class:`TrainConfig` (with clear errors)."""
+    sac_over: list[str] = []
+    bb_over: list[str] = []
+    for item in args.overrides:
+        scope, dot, rest = item.partition(".")
+        if not dot or scope not in ("sac", "backbone"):
+            raise ValueError(f"--set {item!r}: expected sac.FIELD=VALUE or backbone.FIELD=VALUE")
+        (sac_over if scope == "sac" else bb_over).append(rest)
+    if args.updates_per_step is not None:
+        sac_over.append(f"updates_per_step={args.updates_per_step}")
+    tags = []
+    for item in args.tags:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise ValueError(f"--tag {item!r}: expected KEY=VALUE")
+        tags.append((key, value))
+    init_from = args.init_from
+    if init_from is not None and Path(init_from).is_dir():
+        init_from = str(Path(init_from) / CHECKPOINT_FILE)
+    return TrainConfig(
+        backbone=args.backbone,
+        preset=args.preset,
+        envs=split_specs(args.envs),
+        eval_envs=split_specs(args.eval_envs),
+        total_steps=args.total_steps,
+        seed=args.seed,
+        num_envs=args.num_envs,
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        final_eval_episodes=args.final_eval_episodes,
+        checkpoint_every=args.checkpoint_every,
+        save_buffer=not args.no_save_buffer,
+        device=args.device,
+        init_from=init_from,
+        finetune=args.finetune,
+        sac_overrides=tuple(sac_over),
+        backbone_overrides=tuple(bb_over),
+        tags=tuple(sorted(tags)),
+        n_max=args.n_max,
+    )
+
+
+class Trainer:
+    """Builds everything a run needs from its config, and runs the loop."""
+
+    def __init__(self, config: TrainConfig, run_dir: Path, *, progress: bool = True) -> None:
+        self.config = config
+        self.run_dir = Path(run_dir)
+        self.progress = progress
+        backbone = get_backbone(config.backbone)
+        if config.preset not in backbone.presets:
+            raise ValueError(
+                f"backbone {config.backbone!r} has no preset {config.preset!r}; "
+                f"presets: {', '.join(backbone.presets)}"
+            )
+        self.sac_config = apply_overrides(SACConfig(), config.sac_overrides, "sac")
+        self.backbone_config = apply_overrides(
+            backbone.presets[config.preset], config.backbone_overrides, "backbone"
+        )
+        init = None
+        if config.init_from is not None:
+            init = load_checkpoint(config.init_from, expected_backbone=config.backbone)
+        layout = RunLayout.from_config(config)
+        if init is not None and not config.n_max:
+            n_max = max(layout.n_max, int(init["n_max"]))
+            layout = RunLayout(layout.train, layout.eval, n_max, layout.num_envs, layout.num_groups)
+        self.layout = layout
+        if config.device.startswith("cuda") and not torch.cuda.is_available():
+            raise ValueError("--device cuda was asked for but torch.cuda.is_available() is False")
+        self.spec = BackboneSpec(TOKEN_DIM, GLOBAL_DIM, layout.n_max)
+        self.agent = SACAgent(
+            backbone,
+            self.spec,
+            self.backbone_config,
+            self.sac_config,
+            num_groups=layout.num_groups,
+            device=config.device,
+            seed=config.seed,
+        )
+        if init is not None:
+            self._load_pretrained(init)
+        train_arms = list(layout.train) if isinstance(layout.train, tuple) else layout.train
+        self.env = MultiMorphologyVectorEnv(
+            train_arms, num_envs=layout.num_envs, n_max=layout.n_max, seed=config.seed
+        )
+        capacity = min(self.sac_config.buffer_size, config.total_steps)
+        self.buffer = ReplayBuffer(
+            capacity, layout.n_max, TOKEN_DIM, GLOBAL_DIM, device=config.device, seed=config.seed
+        )
+        self.np_rng = np.random.default_rng(config.seed)
+        self.step = 0
+        self.wall_time = 0.0
+        self.obs: VecObs | None = None
+
+    # ------------------------------------------------------------------ setup
+
+    def _load_pretrained(self, ckpt: dict[str, Any]) -> None:
+        try:
+            self.agent.load_weights(ckpt["agent"])
+        except (RuntimeError, ValueError) as err:
+            raise ValueError(
+                f"cannot initialise from {self.config.init_from}: its networks do not fit this run "
+                f"(it was built for n_max={ckpt.get('n_max')}, backbone config "
+                f"{ckpt.get('backbone_config')}; this run needs n_max={self.layout.n_max}): {err}"
+            ) from None
+        self.agent.set_finetune_mode(self.config.finetune)
+
+    def config_json(self) -> dict[str, Any]:
+        """What ``config.json`` holds."""
+        out = self.config.to_json()
+        out.update(
+            backbone_config=_asdict(self.backbone_config),
+            sac=self.sac_config.to_dict(),
+            param_counts=self.agent.parameter_counts(),
+            n_max_resolved=self.layout.n_max,
+            num_envs_resolved=self.layout.num_envs,
+            argv=sys.argv,
+            morph_version=morph.__version__,
+        )
+        return out
+
+    # ------------------------------------------------------------- checkpoints
+
+    def save(self) -> None:
+        """Write the checkpoint atomically."""
+        payload = {
+            "format_version": CHECKPOINT_FORMAT,
+            "backbone": self.config.backbone,
+            "backbone_config": _asdict(self.backbone_config),
+            "sac_config": self.sac_config.to_dict(),
+            "n_max": self.layout.n_max,
+            "train_config": self.config.to_json(),
+            "agent": self.agent.state_dict(),
+            "buffer": self.buffer.state_dict() if self.config.save_buffer else None,
+            "env": self.env.state_dict(),
+            "rng": capture_rng_state(self.np_rng),
+            "step": self.step,
+            "wall_time": self.wall_time,
+        }
+        save_checkpoint(self.run_dir / CHECKPOINT_FILE, payload)
+
+    def restore(self) -> None:
+        """Load the run's checkpoint (for ``--resume``)."""
+        ckpt = load_checkpoint(self.run_dir / CHECKPOINT_FILE, expected_backbone=self.config.backbone)
+        self.agent.load_state_dict(ckpt["agent"])
+        if ckpt["buffer"] is not None:
+            self.buffer.load_state_dict(ckpt["buffer"])
+        self.obs = self.env.load_state_dict(ckpt["env"])
+        restore_rng_state(ckpt["rng"], self.np_rng)
+        self.step = int(ckpt["step"])
+        self.wall_time = float(ckpt["wall_time"])
+
+    # -------------------------------------------------------------------- loop
+
+    def _explore(self, obs: VecObs) -> np.ndarray:
+        """Unit actions ``[K, N_max]``: random during warm-up (unless fine-tuning), else sampled."""
+        warm = self.step < self.sac_config.learning_starts and self.config.init_from is None
+        if warm:
+            actions = self.np_rng.uniform(-1.0, 1.0, size=obs.mask.shape).astype(np.float32)
+            return np.where(obs.mask, actions, 0.0).astype(np.float32)  # [K, N_max]
+        return self.agent.act_np(obs, deterministic=False)
+
+    def _evaluate(self, episodes: int) -> list[EvalResult]:
+        def policy(o: VecObs) -> np.ndarray:
+            return self.agent.act_np(o, deterministic=True)
+
+        return evaluate_policy(policy, self.layout.eval, episodes, self.layout.n_max)
+
+    def run(self, resume: bool = False) -> list[EvalResult]:
+        """Train to ``total_steps``, evaluate, write ``eval.csv`` and ``done.json``."""
+        cfg = self.config
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        metrics_path = self.run_dir / METRICS_FILE
+        if resume:
+            self.restore()
+            MetricsWriter.truncate_after(metrics_path, self.step)
+        else:
+            atomic_write_json(self.run_dir / CONFIG_FILE, self.config_json())
+            metrics_path.unlink(missing_ok=True)
+            self.obs = self.env.reset(seed=cfg.seed)
+        print(
+            f"morph.train: backbone={cfg.backbone}/{cfg.preset} params "
+            f"{self.agent.parameter_counts()} envs={','.join(cfg.envs)} K={self.layout.num_envs} "
+            f"n_max={self.layout.n_max} run_dir={self.run_dir}",
+            flush=True,
+        )
+        writer = MetricsWriter(metrics_path)
+        k = self.layout.num_envs
+        log_every = max(LOG_EVERY_UPDATES_MIN, k)
+        next_log = (self.step // log_every + 1) * log_every
+        next_eval = _next_multiple(self.step, cfg.eval_every)
+        next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
+        ep_stats: dict[str, list[tuple[float, bool]]] = defaultdict(list)
+        stats = None
+        latest_success = float("nan")
+        bar = tqdm(
+            total=cfg.total_steps, initial=self.step, unit="step", disable=not self.progress,
+            dynamic_ncols=True, mininterval=1.0,
+        )
+        t_last, s_last = time.perf_counter(), self.step
+        t0 = time.perf_counter() - self.wall_time
+        obs = self.obs
+        assert obs is not None
+        try:
+            while self.step < cfg.total_steps:
+                arms = list(self.env.morphologies)  # before the step: auto-reset may resample
+                actions = self._explore(obs)  # [K, N_max] unit
+                next_obs, reward, terminated, truncated, infos = self.env.step(actions * THETA_MAX)
+                done = terminated | truncated
+                stored_next = _where_done(done, obs.mask, infos.get("final_obs"), next_obs)
+                groups = np.array([self.layout.group_of(m) for m in arms], dtype=np.int64)
+                self.buffer.add(obs, actions, reward, stored_next, terminated, truncated, groups)
+                for i in np.flatnonzero(done):
+                    ep_stats[arms[i].label].append(
+                        (float(infos["episode_return"][i]), bool(infos["is_success"][i]))
+                    )
+                obs = next_obs
+                self.step += k
+                bar.update(k)
+                owed = updates_due(self.sac_config, self.step) - self.agent.num_updates
+                if len(self.buffer) >= self.sac_config.batch_size:
+                    for _ in range(owed):
+                        stats = self.agent.update(self.buffer.sample(self.sac_config.batch_size))
+                self.wall_time = time.perf_counter() - t0
+                if self.step >= next_log:
+                    now = time.perf_counter()
+                    rate = (self.step - s_last) / max(now - t_last, 1e-9)
+                    t_last, s_last = now, self.step
+                    writer.write(self.step, self.wall_time, _train_rows(ep_stats, stats, rate))
+                    ep_stats.clear()
+                    next_log += log_every
+                    bar.set_postfix(steps_s=f"{rate:.0f}", success=f"{latest_success:.2f}")
+                if cfg.eval_every and self.step >= next_eval:
+                    results = self._evaluate(cfg.eval_episodes)
+                    latest_success = float(np.mean([r.success_rate for r in results]))
+                    writer.write(self.step, self.wall_time, _eval_rows(results))
+                    bar.set_postfix(success=f"{latest_success:.2f}")
+                    next_eval = _next_multiple(self.step, cfg.eval_every)
+                if self.step >= next_ckpt:
+                    self.obs = obs
+                    self.save()
+                    next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
+            bar.close()
+            self.obs = obs
+            results = self._evaluate(cfg.final_eval_episodes)
+            writer.write(self.step, self.wall_time, _eval_rows(results))
+            write_eval_csv(self.run_dir / EVAL_FILE, [r.as_row() for r in results])
+            self.save()
+            atomic_write_json(
+                self.run_dir / DONE_FILE,
+                {"step": self.step, "wall_time": self.wall_time, "eval": [r.as_row() for r in results]},
+            )
+        finally:
+            bar.close()
+            writer.close()
+            self.env.close()
+        return results
+
+
+def _next_multiple(step: int, every: int) -> int:
+    return (step // every + 1) * every if every > 0 else sys.maxsize
+
+
+def _where_done(done: np.ndarray, mask: np.ndarray, final: VecObs | None, nxt: VecObs) -> VecObs:
+    """``final`` where the episode ended, else ``nxt``: the true s' of every transition.
+
+    The mask is that of s (an arm resampled at its auto-reset may have another link count in
+    ``nxt``, but the transition belongs to the arm that acted).
+    """
+    if final is None or not done.any():
+        return VecObs(nxt.tokens, mask, nxt.globals)
+    return VecObs(
+        np.where(done[:, None, None], final.tokens, nxt.tokens),
+        mask,
+        np.where(done[:, None], final.globals, nxt.globals),
+    )
+
+
+def _train_rows(
+    ep_stats: dict[str, list[tuple[float, bool]]], stats: Any, rate: float
+) -> list[tuple[str, str, float]]:
+    rows: list[tuple[str, str, float]] = [("all", "env_steps_per_s", rate)]
+    for label, eps in sorted(ep_stats.items()):
+        rows.append((label, "train_return", float(np.mean([r for r, _ in eps]))))
+        rows.append((label, "train_success_rate", float(np.mean([s for _, s in eps]))))
+        rows.append((label, "episodes", float(len(eps))))
+    if stats is not None:
+        scalars, alphas = stats.to_floats()
+        for name, value in scalars.items():
+            rows.append(("all", name, value))
+        for g, value in enumerate(alphas):
+            rows.append(("all" if len(alphas) == 1 else f"group{g}", "alpha", value))
+    return rows
+
+
+def _eval_rows(results: list[EvalResult]) -> list[tuple[str, str, float]]:
+    rows = []
+    for r in results:
+        rows.append((r.morphology, "success_rate", r.success_rate))
+        rows.append((r.morphology, "mean_return", r.mean_return))
+    return rows
+
+
+def _asdict(config: Any) -> dict[str, Any]:
+    import dataclasses
+
+    return dataclasses.asdict(config)
+
+
+def _default_run_dir(config: TrainConfig) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{config.backbone}-s{config.seed}-{stamp}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m morph.train``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.resume:
+            if args.run_dir is None:
+                parser.error("--resume needs --run-dir")
+            saved = read_json(args.run_dir / CONFIG_FILE)
+            names = set(TrainConfig.__dataclass_fields__)
+            config = TrainConfig.from_json({k: v for k, v in saved.items() if k in names})
+            if (args.run_dir / DONE_FILE).exists():
+                print(f"{args.run_dir} has already finished ({DONE_FILE} exists)")
+                return 0
+            if not (args.run_dir / CHECKPOINT_FILE).exists():
+                raise ValueError(f"{args.run_dir} has no {CHECKPOINT_FILE} to resume from")
+        else:
+            config = config_from_args(args)
+            if args.run_dir is not None and (args.run_dir / CONFIG_FILE).exists():
+                raise ValueError(
+                    f"{args.run_dir} already holds a run; pass --resume to continue it, or "
+                    "choose another --run-dir"
+                )
+        run_dir = args.run_dir or _default_run_dir(config)
+        trainer = Trainer(config, run_dir, progress=not args.no_progress)
+        results = trainer.run(resume=args.resume)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"morph.train: error: {err}", file=sys.stderr)
+        return 2
+    print(f"\nFinal evaluation ({config.final_eval_episodes} episodes per morphology, seeds 0..):")
+    print(format_table(results))
+    print(f"run directory: {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""Tests of the gnn backbone: the batched chain graph, direction-aware shared message passing."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+from torch_geometric.nn import MessagePassing
+
+from morph.backbones.gnn import ChainConv, GNNBackbone, GNNConfig, _node_features, chain_graph
+
+from .batches import make_batch, make_spec
+
+
+def test_chain_graph_links_consecutive_real_links_of_each_arm() -> None:
+    mask = torch.tensor(
+        [
+            [True, True, True, False],  # nodes 0, 1, 2
+            [True, False, False, False],  # node 3 (no edges)
+            [True, False, True, True],  # nodes 4, 5, 6: a padded slot between links 1 and 2
+        ]
+    )
+    row, col, edge_index, edge_dir = chain_graph(mask)
+    assert row.tolist() == [0, 0, 0, 1, 2, 2, 2]
+    assert col.tolist() == [0, 1, 2, 0, 0, 2, 3]
+    down = [(0, 1), (1, 2), (4, 5), (5, 6)]
+    expected = down + [(c, p) for p, c in down]
+    assert list(map(tuple, edge_index.t().tolist())) == expected
+    assert edge_dir.tolist() == [0] * 4 + [1] * 4
+
+
+def test_chain_graph_of_single_links_has_no_edges() -> None:
+    _, _, edge_index, edge_dir = chain_graph(torch.ones(3, 1, dtype=torch.bool))
+    assert edge_index.shape == (2, 0) and edge_dir.shape == (0,)
+
+
+def test_layer_is_a_message_passing_module_shared_across_rounds() -> None:
+    actor = GNNBackbone.build_actor(make_spec(4), GNNBackbone.presets["default"])
+    assert isinstance(actor.trunk.conv, ChainConv)
+    assert isinstance(actor.trunk.conv, MessagePassing)
+    assert sum(isinstance(m, ChainConv) for m in actor.modules()) == 1
+    assert actor.trunk.rounds == GNNBackbone.presets["default"].rounds
+
+
+@pytest.mark.parametrize("rounds", [1, 2, 3])
+def test_information_travels_one_link_per_round(rounds: int) -> None:
+    """The base link's action depends on tokens up to ``rounds`` links away, and no further."""
+    config = dataclasses.replace(GNNBackbone.presets["tiny"], rounds=rounds)
+    torch.manual_seed(0)
+    actor = GNNBackbone.build_actor(make_spec(6), config).double()
+    batch = make_batch([6], 6, seed=1)
+    tokens = batch.tokens.clone().requires_grad_(True)
+    actor(tokens, batch.mask, batch.globals_)[0][0, 0].backward()
+    assert tokens.grad is not None
+    reach = tokens.grad[0].abs().sum(dim=-1)  # [N]
+    assert (reach[: rounds + 1] > 0).all()
+    assert (reach[rounds + 1 :] == 0).all()
+
+
+def test_messages_depend_on_direction() -> None:
+    """Mirroring an arm's chain (swap parent and child roles) changes the node states."""
+    torch.manual_seed(3)
+    conv = ChainConv(5).double()
+    x = torch.randn(2, 5, dtype=torch.float64)
+    forward = torch.tensor([[0, 1], [1, 0]])  # 0 -> 1 down, 1 -> 0 up
+    out = conv(x, forward, torch.tensor([0, 1]))
+    swapped = conv(x, forward, torch.tensor([1, 0]))
+    assert not torch.allclose(out, swapped)
+
+
+@pytest.mark.parametrize("q_aggregate", ["mean", "sum"])
+def test_q_aggregate(q_aggregate: str) -> None:
+    config = dataclasses.replace(GNNBackbone.presets["tiny"], q_aggregate=q_aggregate)
+    torch.manual_seed(4)
+    critic = GNNBackbone.build_critic(make_spec(5), config).double()
+    batch = make_batch([5, 2], 5, seed=5)
+    q = critic(batch.tokens, batch.mask, batch.globals_, batch.actions)
+    row, col, edge_index, edge_dir = chain_graph(batch.mask)
+    x = torch.cat(
+        (
+            _node_features(batch.tokens, batch.mask, batch.globals_, row, col),
+            batch.actions[row, col].unsqueeze(-1),
+        ),
+        dim=-1,
+    )
+    h = critic.trunk(x, edge_index, edge_dir)  # [M, H]
+    arms = [h[row == b] for b in range(2)]
+    if q_aggregate == "mean":
+        expected = torch.stack([critic.head(a.mean(0)).squeeze(-1) for a in arms])
+    else:
+        expected = torch.stack([critic.head(a).sum() for a in arms])
+    torch.testing.assert_close(q, expected)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"hidden": 0}, "hidden must be a positive int"),
+        ({"rounds": 0}, "rounds must be a positive int"),
+        ({"head_layers": -1}, "head_layers must be an int >= 0"),
+        ({"q_aggregate": "max"}, "q_aggregate must be one of"),
+    ],
+)
+def test_config_is_validated(overrides: dict[str, object], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        GNNConfig(**overrides)  # type: ignore[arg-type]

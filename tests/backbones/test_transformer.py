@@ -1,0 +1,94 @@
+"""Tests of the transformer backbone: masked attention, the position encodings, the config."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import pytest
+import torch
+from torch import nn
+
+from morph.backbones.transformer import TransformerBackbone, TransformerConfig
+from morph.morphology import MAX_LINKS
+
+from .batches import make_batch, make_spec
+
+
+def _actor(**overrides: Any) -> nn.Module:
+    config = dataclasses.replace(TransformerBackbone.presets["tiny"], **overrides)
+    torch.manual_seed(0)
+    return TransformerBackbone.build_actor(make_spec(4), config).double()
+
+
+def test_encoder_is_a_torch_transformer_encoder() -> None:
+    actor = TransformerBackbone.build_actor(make_spec(4), TransformerBackbone.presets["default"])
+    encoder = actor.trunk.encoder
+    assert isinstance(encoder, nn.TransformerEncoder)
+    assert len(encoder.layers) == 2 and not encoder.use_nested_tensor
+    layer = encoder.layers[0]
+    assert layer.self_attn.batch_first and layer.self_attn.num_heads == 4
+    assert layer.linear1.out_features == 128 and layer.self_attn.embed_dim == 64
+
+
+@pytest.mark.parametrize("position", ["fraction", "learned"])
+def test_link_order_matters(position: str) -> None:
+    """With a position encoding the actor is not permutation-equivariant over links."""
+    actor = _actor(position=position)
+    batch = make_batch([4], 4, seed=1)
+    mean, _ = actor(batch.tokens, batch.mask, batch.globals_)
+    flipped, _ = actor(batch.tokens.flip(1), batch.mask, batch.globals_)
+    assert not torch.allclose(flipped.flip(1), mean)
+
+
+def test_learned_positions_stop_at_max_links() -> None:
+    actor = _actor(position="learned")
+    batch = make_batch([MAX_LINKS + 1], MAX_LINKS + 1)
+    with pytest.raises(ValueError, match="at most MAX_LINKS=16 links"):
+        actor(batch.tokens, batch.mask, batch.globals_)
+    ok = make_batch([MAX_LINKS], MAX_LINKS)
+    assert torch.isfinite(actor(ok.tokens, ok.mask, ok.globals_)[0]).all()
+
+
+def test_dropout_is_wired_and_off_by_default() -> None:
+    batch = make_batch([4, 2], 4, seed=2)
+    actor = _actor(dropout=0.5)
+    train = actor(batch.tokens, batch.mask, batch.globals_)[0]
+    actor.eval()
+    with torch.no_grad():
+        evaluated = actor(batch.tokens, batch.mask, batch.globals_)[0]
+    assert not torch.allclose(train, evaluated)
+    assert TransformerBackbone.presets["default"].dropout == 0.0
+
+
+@pytest.mark.parametrize("q_aggregate", ["mean", "sum"])
+def test_q_aggregate(q_aggregate: str) -> None:
+    config = dataclasses.replace(TransformerBackbone.presets["tiny"], q_aggregate=q_aggregate)
+    torch.manual_seed(3)
+    critic = TransformerBackbone.build_critic(make_spec(5), config).double()
+    batch = make_batch([5, 2], 5, seed=4)
+    q = critic(batch.tokens, batch.mask, batch.globals_, batch.actions)
+    x = torch.cat((batch.tokens, batch.globals_.unsqueeze(1).expand(-1, 5, -1)), dim=-1)
+    h = critic.trunk(torch.cat((x, batch.actions.unsqueeze(-1)), dim=-1), batch.mask)  # [B, N, D]
+    arms = [h[0, :5], h[1, :2]]
+    if q_aggregate == "mean":
+        expected = torch.stack([critic.head(a.mean(0)).squeeze(-1) for a in arms])
+    else:
+        expected = torch.stack([critic.head(a).sum() for a in arms])
+    torch.testing.assert_close(q, expected)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"d_model": 10, "heads": 4}, "heads=4 must divide d_model=10"),
+        ({"layers": 0}, "layers must be a positive int"),
+        ({"dropout": 1.0}, "dropout must be in"),
+        ({"position": "rotary"}, "position must be one of"),
+        ({"q_aggregate": "max"}, "q_aggregate must be one of"),
+        ({"head_layers": -1}, "head_layers must be an int >= 0"),
+    ],
+)
+def test_config_is_validated(overrides: dict[str, object], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        TransformerConfig(**overrides)  # type: ignore[arg-type]

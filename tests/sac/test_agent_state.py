@@ -1,0 +1,114 @@
+"""SACAgent state: exact resume in memory and through weights_only serialisation."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+import torch
+
+from morph.sac import SACAgent, SACConfig
+
+from .helpers import SPEC, FixedQBackbone, LinkMLPBackbone, make_batch
+
+MIXED = [1, 2, 4, 3, 2, 4, 1, 3]
+
+
+def _through_bytes(state: dict) -> dict:
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    buf.seek(0)
+    return torch.load(buf, map_location="cpu", weights_only=True)
+
+
+def _assert_same_agents(a: SACAgent, b: SACAgent) -> None:
+    for ma, mb in (
+        (a.actor, b.actor),
+        (a.critics, b.critics),
+        (a.target_critics, b.target_critics),
+    ):
+        for (name, pa), pb in zip(ma.state_dict().items(), mb.state_dict().values(), strict=True):
+            assert torch.equal(pa, pb), name
+    assert torch.equal(a.alpha.values(), b.alpha.values())
+    assert a.num_updates == b.num_updates
+
+
+@pytest.mark.parametrize("alpha_mode", ["auto-shared", "auto-per-group", "fixed"])
+def test_round_trip_gives_identical_actions_and_next_update(backbone_case, alpha_mode):
+    backbone, preset = backbone_case
+    config = SACConfig(alpha_mode=alpha_mode)
+    agent = SACAgent(backbone, SPEC, preset, config, num_groups=2, seed=1)
+    train = make_batch(MIXED, seed=0, group=[0, 1] * 4)
+    for _ in range(2):  # non-trivial optimiser moments, alpha and counter
+        agent.update(train)
+    state = _through_bytes(agent.state_dict())
+    fresh = SACAgent(backbone, SPEC, preset, config, num_groups=2, seed=99)
+    fresh.load_state_dict(state)
+    _assert_same_agents(agent, fresh)
+
+    obs = make_batch(MIXED, seed=1)
+    for deterministic in (True, False):  # stochastic: the sampling generator came along
+        a = agent.act(obs.tokens, obs.mask, obs.globals, deterministic=deterministic)
+        b = fresh.act(obs.tokens, obs.mask, obs.globals, deterministic=deterministic)
+        assert torch.equal(a, b)
+    sa, sb = agent.update(train).to_floats(), fresh.update(train).to_floats()
+    assert sa == sb
+    _assert_same_agents(agent, fresh)
+
+
+def test_in_memory_round_trip_does_not_share_optimiser_state():
+    agent = SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(), seed=2)
+    batch = make_batch(MIXED, seed=2)
+    agent.update(batch)
+    fresh = SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(), seed=3)
+    fresh.load_state_dict(agent.state_dict())
+    agent.update(batch)
+    fresh.update(batch)  # would differ if the Adam moments were shared and stepped twice
+    _assert_same_agents(agent, fresh)
+
+
+def test_finetune_mode_survives_the_round_trip():
+    agent = SACAgent(LinkMLPBackbone, SPEC, seed=4)
+    agent.set_finetune_mode("heads")
+    agent.update(make_batch(MIXED, seed=4))
+    fresh = SACAgent(LinkMLPBackbone, SPEC, seed=5)
+    fresh.load_state_dict(_through_bytes(agent.state_dict()))
+    assert fresh.finetune_mode == "heads"
+    assert not any(p.requires_grad for p in fresh.actor.trunk.parameters())
+
+
+def test_from_state_dict_rebuilds_the_agent(backbone_case):
+    backbone, preset = backbone_case
+    agent = SACAgent(backbone, SPEC, preset, SACConfig(gamma=0.95), seed=6)
+    agent.update(make_batch(MIXED, seed=6))
+    state = _through_bytes(agent.state_dict())
+    rebuilt = SACAgent.from_state_dict(
+        state, backbone=None if isinstance(backbone, str) else backbone
+    )
+    _assert_same_agents(agent, rebuilt)
+    assert rebuilt.config == agent.config and rebuilt.backbone_config == agent.backbone_config
+
+
+def test_load_weights_keeps_the_new_optimisers_and_temperature():
+    pre = SACAgent(LinkMLPBackbone, SPEC, seed=7)
+    for _ in range(3):
+        pre.update(make_batch(MIXED, seed=7))
+    ft = SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(init_alpha=0.1, actor_lr=1e-5), seed=8)
+    ft.load_weights(pre.state_dict())
+    for pa, pb in zip(pre.actor.parameters(), ft.actor.parameters(), strict=True):
+        assert torch.equal(pa, pb)
+    assert ft.num_updates == 0 and ft.alpha.values().item() == pytest.approx(0.1)
+    assert ft.actor_optimizer.param_groups[0]["lr"] == 1e-5
+
+
+def test_incompatible_states_are_refused_with_clear_errors():
+    agent = SACAgent(LinkMLPBackbone, SPEC, seed=9)
+    state = agent.state_dict()
+    with pytest.raises(ValueError, match="backbone 'test-linkmlp'.*'test-fixedq'"):
+        SACAgent(FixedQBackbone, SPEC).load_state_dict(state)
+    with pytest.raises(ValueError, match="backbone config"):
+        SACAgent(LinkMLPBackbone, SPEC, "tiny").load_state_dict(state)
+    with pytest.raises(ValueError, match="alpha_mode"):
+        SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(alpha_mode="fixed")).load_state_dict(state)
+    with pytest.raises(ValueError, match="num_groups"):
+        SACAgent(LinkMLPBackbone, SPEC, num_groups=3).load_state_dict(state)
