@@ -84,13 +84,18 @@ def score_matrices(
     ev = ev.assign(score=ev["success_rate"].astype(float))
     groups = sorted(ev[by].astype(str).unique())
     task_sets = [
-        {tuple(map(str, t)) for t in ev[ev[by] == g][list(TASK_KEYS)].drop_duplicates().itertuples(index=False)}
+        {
+            tuple(map(str, t))
+            for t in ev[ev[by] == g][list(TASK_KEYS)].drop_duplicates().itertuples(index=False)
+        }
         for g in groups
     ]
     common = sorted(set.intersection(*task_sets)) if task_sets else []
     dropped = sum(len(s) for s in task_sets) - len(common) * len(groups)
     if dropped:
-        notes.append(f"{dropped} (group, task) cells not shared by every {by} were left out of the comparison")
+        notes.append(
+            f"{dropped} (group, task) cells not shared by every {by} were left out of the comparison"
+        )
     if not common:
         return ScoreSet({}, (), {}, (*notes, f"no task is shared by every {by}"))
     scores: dict[str, np.ndarray] = {}
@@ -151,7 +156,9 @@ def improvement_probabilities(
     Returns:
         A table (x, y, probability, ci_low, ci_high) and rliable's dictionaries keyed ``"X,Y"``.
     """
-    pairs = {f"{x},{y}": (scores[x], scores[y]) for x, y in itertools.combinations(sorted(scores), 2)}
+    pairs = {
+        f"{x},{y}": (scores[x], scores[y]) for x, y in itertools.combinations(sorted(scores), 2)
+    }
     if not pairs:
         return pd.DataFrame(columns=["x", "y", "probability", "ci_low", "ci_high"]), {}, {}
 
@@ -167,7 +174,15 @@ def improvement_probabilities(
         x, y = key.split(",")
         ci = np.asarray(interval[key]).reshape(2)
         probs[key], cis[key] = float(np.ravel(est)[0]), ci
-        rows.append({"x": x, "y": y, "probability": probs[key], "ci_low": float(ci[0]), "ci_high": float(ci[1])})
+        rows.append(
+            {
+                "x": x,
+                "y": y,
+                "probability": probs[key],
+                "ci_low": float(ci[0]),
+                "ci_high": float(ci[1]),
+            }
+        )
     return pd.DataFrame(rows), probs, cis
 
 

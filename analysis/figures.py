@@ -26,8 +26,7 @@ PNG_DPI: int = 150
 def save(fig: Figure, out_dir: Path, stem: str, provenance: str) -> list[Path]:
     """Stamp ``provenance`` at the bottom of ``fig``, write ``stem.png`` and ``stem.pdf``, close it."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    fig.canvas.draw()
-    box = fig.get_tightbbox(fig.canvas.get_renderer())  # inches, may extend past the figure
+    box = fig.get_tightbbox()  # inches from the lower left; may extend past the figure
     x = box.x0 / fig.get_figwidth()
     y = box.y0 / fig.get_figheight() - 0.01
     fig.text(x, y, provenance, fontsize=5, color="0.4", ha="left", va="top")
@@ -40,7 +39,9 @@ def save(fig: Figure, out_dir: Path, stem: str, provenance: str) -> list[Path]:
     return paths
 
 
-def transfer_curves(aligned: pd.DataFrame, experiment: str, threshold: float | None = None) -> Figure:
+def transfer_curves(
+    aligned: pd.DataFrame, experiment: str, threshold: float | None = None
+) -> Figure:
     """Success on the target vs env steps: median over seeds, 25-75 percentile band, per condition.
 
     One panel per (backbone, stage -> target); ``aligned`` is :func:`analysis.stats.align_curves`.
@@ -74,7 +75,9 @@ def transfer_curves(aligned: pd.DataFrame, experiment: str, threshold: float | N
 
 def sample_complexity_bars(per_run: pd.DataFrame, experiment: str, threshold: float) -> Figure:
     """Steps to ``threshold`` per condition: bars are medians, error bars the 25-75 percentiles."""
-    data = per_run.assign(panel=per_run["stage"].astype(str) + " \u2192 " + per_run["target"].astype(str))
+    data = per_run.assign(
+        panel=per_run["stage"].astype(str) + " \u2192 " + per_run["target"].astype(str)
+    )
     grid = sns.catplot(
         data=data,
         x="condition",
@@ -90,23 +93,44 @@ def sample_complexity_bars(per_run: pd.DataFrame, experiment: str, threshold: fl
     )
     grid.set_axis_labels("", f"env steps to {100 * threshold:.0f} % success")
     grid.set_titles("{col_name}")
-    grid.figure.suptitle(f"{experiment}: sample complexity (median, IQR); runs that never got there count as their length", y=1.03, fontsize=9)
+    grid.figure.suptitle(
+        f"{experiment}: sample complexity (median, IQR); runs that never got there count as their length",
+        y=1.03,
+        fontsize=9,
+    )
     return grid.figure
 
 
-def sample_complexity_ratios(summary: pd.DataFrame, experiment: str, paper: pd.DataFrame | None = None) -> Figure:
+def sample_complexity_ratios(
+    summary: pd.DataFrame, experiment: str, paper: pd.DataFrame | None = None
+) -> Figure:
     """Median steps pretrained / from scratch per condition (1 = no gain), with the paper's if given."""
     data = summary[summary["condition"] != "scratch"].assign(
-        panel=summary["stage"].astype(str) + " \u2192 " + summary["target"].astype(str), source=summary["backbone"].astype(str)
+        panel=summary["stage"].astype(str) + " \u2192 " + summary["target"].astype(str),
+        source=summary["backbone"].astype(str),
     )[["panel", "condition", "source", "ratio_to_scratch"]]
     if paper is not None and not paper.empty:
-        data = pd.concat([data, paper[["panel", "condition", "source", "ratio_to_scratch"]]], ignore_index=True)
-    grid = sns.catplot(data=data, x="condition", y="ratio_to_scratch", hue="source", col="panel", kind="bar", height=3.0, aspect=1.2, sharex=False)
+        data = pd.concat(
+            [data, paper[["panel", "condition", "source", "ratio_to_scratch"]]], ignore_index=True
+        )
+    grid = sns.catplot(
+        data=data,
+        x="condition",
+        y="ratio_to_scratch",
+        hue="source",
+        col="panel",
+        kind="bar",
+        height=3.0,
+        aspect=1.2,
+        sharex=False,
+    )
     for ax in grid.axes.flat:
         ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
     grid.set_axis_labels("", "median steps: pretrained / scratch")
     grid.set_titles("{col_name}")
-    grid.figure.suptitle(f"{experiment}: sample-complexity ratio (lower is better)", y=1.03, fontsize=9)
+    grid.figure.suptitle(
+        f"{experiment}: sample-complexity ratio (lower is better)", y=1.03, fontsize=9
+    )
     return grid.figure
 
 
@@ -117,7 +141,17 @@ def success_heatmaps(pivots: Mapping[str, pd.DataFrame], title: str) -> Figure:
     width = max(4.0, 0.7 * first.shape[1] + 2.0)
     fig, axes = plt.subplots(1, n, figsize=(width * n, 0.45 * first.shape[0] + 1.8), squeeze=False)
     for ax, (name, pivot) in zip(axes[0], pivots.items(), strict=True):
-        sns.heatmap(pivot, ax=ax, annot=True, fmt=".1f", vmin=0, vmax=100, cmap="viridis", cbar=ax is axes[0][-1], annot_kws={"fontsize": 7})
+        sns.heatmap(
+            pivot,
+            ax=ax,
+            annot=True,
+            fmt=".1f",
+            vmin=0,
+            vmax=100,
+            cmap="viridis",
+            cbar=ax is axes[0][-1],
+            annot_kws={"fontsize": 7},
+        )
         ax.set_title(name)
         ax.set_xlabel("evaluation environment")
         ax.set_ylabel("model (condition)")
@@ -138,9 +172,20 @@ def mean_success_bars(means: pd.DataFrame, title: str) -> Figure:
     return fig
 
 
-def aggregate_intervals(point: Mapping[str, np.ndarray], interval: Mapping[str, np.ndarray], names: list[str]) -> Figure:
+def aggregate_intervals(
+    point: Mapping[str, np.ndarray], interval: Mapping[str, np.ndarray], names: list[str]
+) -> Figure:
     """rliable's interval-estimate plot: one panel per aggregate, one bar per backbone."""
-    fig, _ = plot_utils.plot_interval_estimates(point, interval, metric_names=names, algorithms=sorted(point), xlabel="final success rate", subfigure_width=3.4, row_height=0.8)
+    fig, _ = plot_utils.plot_interval_estimates(
+        point,
+        interval,
+        metric_names=names,
+        algorithms=sorted(point),
+        xlabel="final success rate",
+        subfigure_width=3.4,
+        row_height=0.8,
+        max_ticks=3,
+    )
     return fig
 
 
@@ -148,15 +193,27 @@ def improvement_probabilities(probs: Mapping[str, float], cis: Mapping[str, np.n
     """rliable's probability-of-improvement plot, pairs ``X,Y``."""
     fig, ax = plt.subplots(figsize=(4.5, 0.5 * len(probs) + 1.2))
     plot_utils.plot_probability_of_improvement(
-        {k: np.array([v]) for k, v in probs.items()}, {k: np.asarray(v).reshape(2, 1) for k, v in cis.items()}, ax=ax
+        {k: np.array([v]) for k, v in probs.items()},
+        {k: np.asarray(v).reshape(2, 1) for k, v in cis.items()},
+        ax=ax,
     )
     fig.tight_layout()
     return fig
 
 
-def performance_profiles(profiles: Mapping[str, np.ndarray], cis: Mapping[str, np.ndarray], taus: np.ndarray) -> Figure:
+def performance_profiles(
+    profiles: Mapping[str, np.ndarray], cis: Mapping[str, np.ndarray], taus: np.ndarray
+) -> Figure:
     """rliable's performance profiles: fraction of (run, task) scores above tau."""
     fig, ax = plt.subplots(figsize=(5, 3.2))
-    plot_utils.plot_performance_profiles(profiles, taus, performance_profile_cis=cis, ax=ax, xlabel=r"final success rate $\tau$", ylabel=r"fraction of runs with score $> \tau$", legend=True)
+    plot_utils.plot_performance_profiles(
+        profiles,
+        taus,
+        performance_profile_cis=cis,
+        ax=ax,
+        xlabel=r"final success rate $\tau$",
+        ylabel=r"fraction of runs with score $> \tau$",
+        legend=True,
+    )
     fig.tight_layout()
     return fig

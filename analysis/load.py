@@ -2,7 +2,8 @@
 
 A run is any directory under the root with a ``config.json`` (see :mod:`morph.run_dir`). Its
 identity columns come from ``config.json``: ``backbone``, ``seed`` and the ``tags`` a sweep sets
-(``experiment``, ``stage``, ``condition``, ``target``, ``size``). Runs without ``done.json`` are
+(``experiment``, ``stage``, ``condition``, ``target``, ``size``); ``backbone`` and ``preset`` give
+the model label (:func:`model_label`). Runs without ``done.json`` are
 left out unless asked for; unreadable files are skipped with a note, never a crash.
 """
 
@@ -31,6 +32,7 @@ RUN_COLUMNS: tuple[str, ...] = (
     "stage",
     "condition",
     "backbone",
+    "preset",
     "seed",
     "target",
     "size",
@@ -38,7 +40,23 @@ RUN_COLUMNS: tuple[str, ...] = (
     "init_from",
     "finished",
 )
-"""Columns of :attr:`RunTable.runs`: ``run`` is the run directory relative to the root."""
+"""Columns of :attr:`RunTable.runs`: ``run`` is the run directory relative to the root;
+``backbone`` is the model label of :func:`model_label`."""
+
+DEFAULT_PRESET: str = "default"
+"""The preset whose runs are labelled by the bare backbone name."""
+
+
+def model_label(backbone: object, preset: object) -> str:
+    """``gru`` for the default preset (or none recorded), else ``gru[paper]``, ``mlp[tiny]``...
+
+    Runs of one backbone at different sizes are different models; the label keeps them apart in
+    every table and figure.
+    """
+    if preset is None or preset == "" or preset == DEFAULT_PRESET:
+        return str(backbone)
+    return f"{backbone}[{preset}]"
+
 
 UNTAGGED: str = "untagged"
 """The experiment of a run whose config has no ``tags.experiment`` (a run made by hand)."""
@@ -62,7 +80,9 @@ class RunTable:
     evals: pd.DataFrame
     notes: tuple[str, ...]
 
-    def with_runs(self, frame: pd.DataFrame, columns: tuple[str, ...] = RUN_COLUMNS) -> pd.DataFrame:
+    def with_runs(
+        self, frame: pd.DataFrame, columns: tuple[str, ...] = RUN_COLUMNS
+    ) -> pd.DataFrame:
         """``frame`` (with a ``run`` column) joined with the run identity columns."""
         keep = [c for c in columns if c not in ("run_dir",)]
         return frame.merge(self.runs[keep], on="run", how="inner")
@@ -117,7 +137,10 @@ def load_runs(
             "experiment": _tag(tags, "experiment", UNTAGGED),
             "stage": _tag(tags, "stage", "train"),
             "condition": _tag(tags, "condition", "pretrained" if init_from else "scratch"),
-            "backbone": str(config.get("backbone", tags.get("backbone", "?"))),
+            "backbone": model_label(
+                config.get("backbone", tags.get("backbone", "?")), config.get("preset")
+            ),
+            "preset": config.get("preset"),
             "seed": int(config.get("seed", tags.get("seed", -1))),
             "target": _tag(tags, "target", None),
             "size": _tag(tags, "size", None),
@@ -125,9 +148,7 @@ def load_runs(
             "init_from": init_from,
             "finished": finished,
         }
-        if where and any(
-            str(tags.get(k, row.get(k))) != str(v) for k, v in where.items()
-        ):
+        if where and any(str(tags.get(k, row.get(k))) != str(v) for k, v in where.items()):
             filtered += 1
             continue
         if not finished and not include_unfinished:
@@ -137,7 +158,9 @@ def load_runs(
         metric_frames += _read_csv(run_dir / METRICS_FILE, run, METRIC_COLUMNS, notes)
         eval_frames += _read_csv(run_dir / EVAL_FILE, run, EVAL_COLUMNS, notes, missing_ok=False)
     if unfinished:
-        notes.append(f"left out {unfinished} unfinished run(s) (no {DONE_FILE}); see --include-unfinished")
+        notes.append(
+            f"left out {unfinished} unfinished run(s) (no {DONE_FILE}); see --include-unfinished"
+        )
     if filtered:
         notes.append(f"left out {filtered} run(s) not matching {dict(where or {})}")
     if not rows:
@@ -147,7 +170,9 @@ def load_runs(
     evals = _concat(eval_frames, ("run", *EVAL_COLUMNS))
     sizes = sorted(str(s) for s in runs["size"].dropna().unique())
     if len(sizes) > 1:
-        notes.append(f"runs of several sizes are mixed ({', '.join(sizes)}); filter with --where size=NAME")
+        notes.append(
+            f"runs of several sizes are mixed ({', '.join(sizes)}); filter with --where size=NAME"
+        )
     return RunTable(root, runs, metrics, evals, tuple(notes))
 
 
@@ -173,6 +198,7 @@ def _read_csv(
 
 
 def _concat(frames: list[pd.DataFrame], columns: tuple[str, ...]) -> pd.DataFrame:
+    frames = [f for f in frames if not f.empty]
     if not frames:
         return pd.DataFrame(columns=list(columns))
     return pd.concat(frames, ignore_index=True)

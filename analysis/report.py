@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import re
 import shlex
 import sys
 from collections.abc import Sequence
@@ -39,16 +40,51 @@ PROFILE_TAUS: int = 21
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line parser."""
-    p = argparse.ArgumentParser(prog="python -m analysis.report", description="Figures and tables from run directories.")
+    p = argparse.ArgumentParser(
+        prog="python -m analysis.report", description="Figures and tables from run directories."
+    )
     p.add_argument("runs_dir", type=Path, help="root to walk for run directories (config.json)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--reps", type=int, default=aggregate.DEFAULT_REPS, help=f"bootstrap replications (default {aggregate.DEFAULT_REPS})")
-    p.add_argument("--bootstrap-seed", type=int, default=aggregate.DEFAULT_BOOTSTRAP_SEED, help="seed of every bootstrap")
-    p.add_argument("--threshold", type=float, default=stats.DEFAULT_THRESHOLD, help="success rate of sample complexity (default 0.9)")
-    p.add_argument("--paper", type=Path, default=None, help="the paper's numbers (default baselines/paper_results.csv)")
-    p.add_argument("--where", action="append", default=[], metavar="KEY=VALUE", help="keep runs with this tag (repeatable), e.g. size=full")
-    p.add_argument("--include-unfinished", action="store_true", help="also read runs without done.json")
+    p.add_argument(
+        "--reps",
+        type=int,
+        default=aggregate.DEFAULT_REPS,
+        help=f"bootstrap replications (default {aggregate.DEFAULT_REPS})",
+    )
+    p.add_argument(
+        "--bootstrap-seed",
+        type=int,
+        default=aggregate.DEFAULT_BOOTSTRAP_SEED,
+        help="seed of every bootstrap",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=stats.DEFAULT_THRESHOLD,
+        help="success rate of sample complexity (default 0.9)",
+    )
+    p.add_argument(
+        "--paper",
+        type=Path,
+        default=None,
+        help="the paper's numbers (default baselines/paper_results.csv)",
+    )
+    p.add_argument(
+        "--where",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="keep runs with this tag (repeatable), e.g. size=full",
+    )
+    p.add_argument(
+        "--include-unfinished", action="store_true", help="also read runs without done.json"
+    )
     return p
+
+
+def _safe_stem(stem: str) -> str:
+    """A file name stem of letters, digits and ``_.+=-`` (``gru[paper]`` becomes ``gru-paper``)."""
+    return re.sub(r"[^A-Za-z0-9_.+=-]+", "-", stem).strip("-")
 
 
 def _kv(items: Sequence[str]) -> dict[str, str]:
@@ -75,14 +111,18 @@ class _Report:
         self.notes: list[str] = []
 
     def table(self, frame: pd.DataFrame, stem: str, title: str, floatfmt: str = ".1f") -> None:
+        stem = _safe_stem(stem)
         self.files += tables.write_table(frame, self.out, stem, title, self.footer, floatfmt)
         self.sections.append(tables.to_markdown(frame, title, self.footer, floatfmt))
 
     def figure(self, fig: object, stem: str, caption: str) -> None:
         from analysis import figures
 
+        stem = _safe_stem(stem)
         self.files += figures.save(fig, self.out, stem, self.stamp)  # type: ignore[arg-type]
-        self.sections.append(f"![{caption}]({stem}.png)\n\n_{caption} ([PDF]({stem}.pdf)). {self.footer}_\n")
+        self.sections.append(
+            f"![{caption}]({stem}.png)\n\n_{caption} ([PDF]({stem}.pdf)). {self.footer}_\n"
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -101,7 +141,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     command = "python -m analysis.report " + shlex.join(argv)
     date = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
-    build_report(table, args.out, command=command, date=date, reps=args.reps, seed=args.bootstrap_seed, threshold=args.threshold, paper_path=args.paper)
+    build_report(
+        table,
+        args.out,
+        command=command,
+        date=date,
+        reps=args.reps,
+        seed=args.bootstrap_seed,
+        threshold=args.threshold,
+        paper_path=args.paper,
+    )
     print(f"report: {args.out / 'report.md'} ({len(table.runs)} runs)")
     return 0
 
@@ -138,13 +187,19 @@ def build_report(
     # Transfer curves.
     curves = stats.align_curves(stats.target_curves(table))
     if curves.empty:
-        rep.notes.append("transfer curves and sample complexity: no run has a 'target' tag with success_rate rows; skipped")
+        rep.notes.append(
+            "transfer curves and sample complexity: no run has a 'target' tag with success_rate rows; skipped"
+        )
     else:
         q = stats.quantile_curves(curves)
         q.to_csv(out / "transfer_curves.csv", index=False)
         rep.files.append(out / "transfer_curves.csv")
         for exp, g in curves.groupby("experiment", sort=True):
-            rep.figure(figures.transfer_curves(g, str(exp), threshold), f"transfer_curves_{exp}", f"{exp}: success on the target vs env steps (median, 25-75 %)")
+            rep.figure(
+                figures.transfer_curves(g, str(exp), threshold),
+                f"transfer_curves_{exp}",
+                f"{exp}: success on the target vs env steps (median, 25-75 %)",
+            )
 
     # Paper numbers.
     paper_path = paper_path or tables.default_paper_results()
@@ -160,50 +215,98 @@ def build_report(
     if not per_run.empty:
         per_run.to_csv(out / "sample_complexity_runs.csv", index=False)
         rep.files.append(out / "sample_complexity_runs.csv")
-        rep.table(summary, "sample_complexity", f"Env steps to {100 * threshold:.0f} % success (median, IQR) and ratio to scratch", floatfmt=".3g")
+        rep.table(
+            summary,
+            "sample_complexity",
+            f"Env steps to {100 * threshold:.0f} % success (median, IQR) and ratio to scratch",
+            floatfmt=".3g",
+        )
         censored = int((~per_run["reached"].astype(bool)).sum())
         if censored:
-            rep.notes.append(f"sample complexity: {censored} run(s) never reached {threshold:.0%}; they count as their total steps (a lower bound)")
+            rep.notes.append(
+                f"sample complexity: {censored} run(s) never reached {threshold:.0%}; they count as their total steps (a lower bound)"
+            )
         for exp, g in per_run.groupby("experiment", sort=True):
-            rep.figure(figures.sample_complexity_bars(g, str(exp), threshold), f"sample_complexity_{exp}", f"{exp}: env steps to {threshold:.0%} success")
+            rep.figure(
+                figures.sample_complexity_bars(g, str(exp), threshold),
+                f"sample_complexity_{exp}",
+                f"{exp}: env steps to {threshold:.0%} success",
+            )
             s = summary[summary["experiment"] == exp]
             if (s["condition"] != stats.SCRATCH).any() and s["ratio_to_scratch"].notna().any():
-                rep.figure(figures.sample_complexity_ratios(s, str(exp), _paper_ratios(paper, str(exp))), f"sample_complexity_ratio_{exp}", f"{exp}: median steps pretrained / from scratch")
+                rep.figure(
+                    figures.sample_complexity_ratios(s, str(exp), _paper_ratios(paper, str(exp))),
+                    f"sample_complexity_ratio_{exp}",
+                    f"{exp}: median steps pretrained / from scratch",
+                )
             else:
-                rep.notes.append(f"{exp}: no pretrained-vs-scratch pair for the sample-complexity ratio")
+                rep.notes.append(
+                    f"{exp}: no sample-complexity ratio (no pretrained-vs-scratch pair, "
+                    "or a median is censored)"
+                )
 
     # Models x environments.
     if not final.empty:
         for (exp, stage), g in final.groupby(["experiment", "stage"], sort=True):
             if g["morphology"].nunique() < 2:
                 continue
-            pivots = {f"ours ({b})": stats.success_pivot(gb) for b, gb in g.groupby("backbone", sort=True)}
-            p = paper[(paper["experiment"] == exp) & (paper["stage"] == stage) & (paper["metric"] == "success_rate_pct")]
+            pivots = {
+                f"ours ({b})": stats.success_pivot(gb) for b, gb in g.groupby("backbone", sort=True)
+            }
+            p = paper[
+                (paper["experiment"] == exp)
+                & (paper["stage"] == stage)
+                & (paper["metric"] == "success_rate_pct")
+            ]
             if not p.empty:
                 pp = p.rename(columns={"eval_env": "morphology", "value": "mean_pct"})
                 pivots["paper"] = stats.success_pivot(pp)
-            rep.figure(figures.success_heatmaps(pivots, f"{exp} / {stage}: success (%)"), f"success_heatmap_{exp}_{stage}", f"{exp} / {stage}: models x environments success (%)")
+            rep.figure(
+                figures.success_heatmaps(pivots, f"{exp} / {stage}: success (%)"),
+                f"success_heatmap_{exp}_{stage}",
+                f"{exp} / {stage}: models x environments success (%)",
+            )
             means = [
-                pd.DataFrame({"condition": pv.index, "mean_success_pct": pv.mean(axis=1).to_numpy(), "source": name})
+                pd.DataFrame(
+                    {
+                        "condition": pv.index,
+                        "mean_success_pct": pv.mean(axis=1).to_numpy(),
+                        "source": name,
+                    }
+                )
                 for name, pv in pivots.items()
             ]
-            rep.figure(figures.mean_success_bars(pd.concat(means, ignore_index=True), f"{exp} / {stage}: mean over environments"), f"mean_success_{exp}_{stage}", f"{exp} / {stage}: mean success over environments per model")
+            rep.figure(
+                figures.mean_success_bars(
+                    pd.concat(means, ignore_index=True), f"{exp} / {stage}: mean over environments"
+                ),
+                f"mean_success_{exp}_{stage}",
+                f"{exp} / {stage}: mean success over environments per model",
+            )
             for b, gb in g.groupby("backbone", sort=True):
-                rep.table(stats.success_pivot(gb).reset_index(), f"success_table_{exp}_{stage}_{b}", f"{exp} / {stage} / {b}: success (%) by model and environment")
+                rep.table(
+                    stats.success_pivot(gb).reset_index(),
+                    f"success_table_{exp}_{stage}_{b}",
+                    f"{exp} / {stage} / {b}: success (%) by model and environment",
+                )
 
     # Ours beside the paper.
     if not paper.empty:
         comparison = tables.paper_comparison(paper, final, summary)
         missing = int(comparison["ours"].isna().sum())
         if missing:
-            rep.notes.append(f"paper comparison: {missing} of the paper's numbers have no matching run (experiment not run)")
+            rep.notes.append(
+                f"paper comparison: {missing} of the paper's numbers have no matching run (experiment not run)"
+            )
         rep.table(comparison, "paper_comparison", "Ours beside the paper")
 
     _backbone_section(table, rep, reps, seed)
 
     (out / "report.md").write_text(_report_md(rep))
     rep.files.append(out / "report.md")
-    (out / "PROVENANCE.md").write_text(_provenance_md(rep, table, reps, seed, threshold, paper_path))
+    (out / "PROVENANCE.md").write_text(
+        _provenance_md(rep, table, reps, seed, threshold, paper_path)
+    )
     rep.files.append(out / "PROVENANCE.md")
     return rep.files
 
@@ -212,8 +315,19 @@ def _paper_ratios(paper: pd.DataFrame, experiment: str) -> pd.DataFrame:
     p = paper[(paper["experiment"] == experiment) & paper["metric"].isin(list(tables.SC_METRICS))]
     if p.empty:
         return pd.DataFrame(columns=["panel", "condition", "source", "ratio_to_scratch"])
-    ratio = np.where(p["metric"] == "sample_complexity_reduction_factor", 1.0 / p["value"], 1.0 - p["value"] / 100.0)
-    return pd.DataFrame({"panel": p["stage"] + " \u2192 " + p["eval_env"], "condition": p["condition"], "source": "paper", "ratio_to_scratch": ratio})
+    ratio = np.where(
+        p["metric"] == "sample_complexity_reduction_factor",
+        1.0 / p["value"],
+        1.0 - p["value"] / 100.0,
+    )
+    return pd.DataFrame(
+        {
+            "panel": p["stage"] + " \u2192 " + p["eval_env"],
+            "condition": p["condition"],
+            "source": "paper",
+            "ratio_to_scratch": ratio,
+        }
+    )
 
 
 def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> None:
@@ -225,8 +339,17 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
         rep.notes.append("backbone comparison: no scores; skipped")
         return
     agg, point, interval = aggregate.aggregate_intervals(score_set.scores, reps, seed)
-    rep.table(agg.rename(columns={"group": "backbone"}), "backbones_aggregates", f"Backbones: aggregate final success over {len(score_set.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs, {reps} reps, seed {seed})", floatfmt=".3f")
-    rep.figure(figures.aggregate_intervals(point, interval, list(aggregate.AGGREGATES)), "backbones_aggregates", "Backbones: IQM, median, mean, optimality gap of final success (95 % CIs)")
+    rep.table(
+        agg.rename(columns={"group": "backbone"}),
+        "backbones_aggregates",
+        f"Backbones: aggregate final success over {len(score_set.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs, {reps} reps, seed {seed})",
+        floatfmt=".3f",
+    )
+    rep.figure(
+        figures.aggregate_intervals(point, interval, list(aggregate.AGGREGATES)),
+        "backbones_aggregates",
+        "Backbones: IQM, median, mean, optimality gap of final success (95 % CIs)",
+    )
     by_exp = []
     for exp in sorted(table.runs["experiment"].unique()):
         sub = aggregate.score_matrices(table, experiments=[exp])
@@ -235,16 +358,34 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
             a = a[a["aggregate"] == "IQM"].assign(experiment=exp)
             by_exp.append(a)
     if by_exp:
-        rep.table(pd.concat(by_exp, ignore_index=True).rename(columns={"group": "backbone"}), "backbones_by_experiment", "Backbones: IQM of final success per experiment (95 % CIs)", floatfmt=".3f")
+        rep.table(
+            pd.concat(by_exp, ignore_index=True).rename(columns={"group": "backbone"}),
+            "backbones_by_experiment",
+            "Backbones: IQM of final success per experiment (95 % CIs)",
+            floatfmt=".3f",
+        )
     if len(score_set.scores) < 2:
         rep.notes.append("probability of improvement: needs two or more backbones; skipped")
     else:
         poi, probs, cis = aggregate.improvement_probabilities(score_set.scores, reps, seed)
-        rep.table(poi, "backbones_improvement_probability", "Backbones: probability of improvement P(X > Y) (95 % CIs)", floatfmt=".3f")
-        rep.figure(figures.improvement_probabilities(probs, cis), "backbones_improvement_probability", "Backbones: probability of improvement")
+        rep.table(
+            poi,
+            "backbones_improvement_probability",
+            "Backbones: probability of improvement P(X > Y) (95 % CIs)",
+            floatfmt=".3f",
+        )
+        rep.figure(
+            figures.improvement_probabilities(probs, cis),
+            "backbones_improvement_probability",
+            "Backbones: probability of improvement",
+        )
     taus = np.linspace(0.0, 1.0, PROFILE_TAUS)
     profiles, pcis = aggregate.performance_profiles(score_set.scores, taus, reps, seed)
-    rep.figure(figures.performance_profiles(profiles, pcis, taus), "backbones_performance_profile", "Backbones: performance profiles of final success (95 % bands)")
+    rep.figure(
+        figures.performance_profiles(profiles, pcis, taus),
+        "backbones_performance_profile",
+        "Backbones: performance profiles of final success (95 % bands)",
+    )
 
 
 def _report_md(rep: _Report) -> str:
@@ -253,7 +394,9 @@ def _report_md(rep: _Report) -> str:
     return f"# Report\n\n_{rep.footer}_\n\n## Notes (what was skipped)\n\n{notes}\n\n{body}\n_{rep.footer}_\n"
 
 
-def _provenance_md(rep: _Report, table: RunTable, reps: int, seed: int, threshold: float, paper: Path) -> str:
+def _provenance_md(
+    rep: _Report, table: RunTable, reps: int, seed: int, threshold: float, paper: Path
+) -> str:
     import morph
 
     lines = [
@@ -270,7 +413,10 @@ def _provenance_md(rep: _Report, table: RunTable, reps: int, seed: int, threshol
         "## Input runs",
         "",
     ]
-    lines += [f"- {r.run} ({r.experiment} / {r.stage} / {r.condition} / {r.backbone} / seed {r.seed})" for r in table.runs.itertuples()]
+    lines += [
+        f"- {r.run} ({r.experiment} / {r.stage} / {r.condition} / {r.backbone} / seed {r.seed})"
+        for r in table.runs.itertuples()
+    ]
     lines += ["", "## Outputs", ""]
     lines += [f"- {p.name}" for p in rep.files]
     lines += ["- PROVENANCE.md", "", f"_{rep.footer}_", ""]

@@ -40,7 +40,11 @@ def target_curves(table: RunTable, metric: str = SUCCESS_METRIC) -> pd.DataFrame
     out = m[list(CURVE_COLUMNS[:-2])].copy()
     out["step"] = m["step"].astype(np.int64)
     out["value"] = m["value"].astype(float)
-    return out.sort_values(["run", "step"]).drop_duplicates(["run", "step"], keep="last").reset_index(drop=True)
+    return (
+        out.sort_values(["run", "step"])
+        .drop_duplicates(["run", "step"], keep="last")
+        .reset_index(drop=True)
+    )
 
 
 def align_curves(curves: pd.DataFrame, group: Sequence[str] = PANEL) -> pd.DataFrame:
@@ -121,7 +125,14 @@ def sample_complexity(
             censor = float(r["step"].max())
         steps, reached = steps_to_threshold(r["step"], r["value"], threshold, float(censor))
         first = r.iloc[0]
-        rows.append({**{c: first[c] for c in (*PANEL, "condition", "seed")}, "run": run, "steps": steps, "reached": reached})
+        rows.append(
+            {
+                **{c: first[c] for c in (*PANEL, "condition", "seed")},
+                "run": run,
+                "steps": steps,
+                "reached": reached,
+            }
+        )
     return pd.DataFrame(rows, columns=cols)
 
 
@@ -137,19 +148,45 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
 
     ``ratio_to_scratch`` is the condition's median over the ``scratch`` median of the same panel;
     ``improvement_pct = 100 * (1 - ratio)`` (the paper's "about 35 %") and
-    ``reduction_factor = 1 / ratio`` (its "nearly a factor of 10").
+    ``reduction_factor = 1 / ratio`` (its "nearly a factor of 10"). A median is exact only when
+    more than half of the runs reached the threshold (censored runs are the longest); otherwise
+    ``median_censored`` is true, the median is a lower bound, and the ratios involving it are NaN.
     """
-    cols = [*PANEL, "condition", "n", "n_reached", "median", "q25", "q75", "ratio_to_scratch", "improvement_pct", "reduction_factor"]
+    cols = [
+        *PANEL,
+        "condition",
+        "n",
+        "n_reached",
+        "median",
+        "q25",
+        "q75",
+        "median_censored",
+        "ratio_to_scratch",
+        "improvement_pct",
+        "reduction_factor",
+    ]
     if per_run.empty:
         return pd.DataFrame(columns=cols)
     rows = []
     for key, g in per_run.groupby([*PANEL, "condition"], dropna=False, sort=True):
         med, q25, q75 = iqr_summary(g["steps"])
-        rows.append({**dict(zip([*PANEL, "condition"], key, strict=True)), "n": len(g), "n_reached": int(g["reached"].sum()), "median": med, "q25": q25, "q75": q75})
+        rows.append(
+            {
+                **dict(zip([*PANEL, "condition"], key, strict=True)),
+                "n": len(g),
+                "n_reached": int(g["reached"].sum()),
+                "median": med,
+                "q25": q25,
+                "q75": q75,
+                "median_censored": not 2 * int(g["reached"].sum()) > len(g),
+            }
+        )
     out = pd.DataFrame(rows)
-    scratch = out[out["condition"] == SCRATCH].set_index(list(PANEL))["median"]
+    exact = out["median"].where(~out["median_censored"].astype(bool))
+    scratch = exact[out["condition"] == SCRATCH]
+    scratch.index = pd.MultiIndex.from_frame(out.loc[scratch.index, list(PANEL)])
     base = [scratch.get(tuple(r[c] for c in PANEL), np.nan) for _, r in out.iterrows()]
-    out["ratio_to_scratch"] = out["median"] / np.asarray(base, dtype=float)
+    out["ratio_to_scratch"] = exact / np.asarray(base, dtype=float)
     out["improvement_pct"] = 100.0 * (1.0 - out["ratio_to_scratch"])
     out["reduction_factor"] = 1.0 / out["ratio_to_scratch"]
     return out[cols]
@@ -168,7 +205,13 @@ def final_success(table: RunTable) -> pd.DataFrame:
     ev = ev.assign(pct=100.0 * ev["success_rate"].astype(float))
     g = ev.groupby(list(FINAL_KEYS), dropna=False, sort=True)["pct"]
     out = pd.DataFrame(
-        {"n": g.size(), "mean_pct": g.mean(), "median_pct": g.median(), "q25_pct": g.quantile(0.25), "q75_pct": g.quantile(0.75)}
+        {
+            "n": g.size(),
+            "mean_pct": g.mean(),
+            "median_pct": g.median(),
+            "q25_pct": g.quantile(0.25),
+            "q75_pct": g.quantile(0.75),
+        }
     ).reset_index()
     return out[cols]
 
@@ -176,7 +219,9 @@ def final_success(table: RunTable) -> pd.DataFrame:
 def success_pivot(final: pd.DataFrame, value: str = "mean_pct") -> pd.DataFrame:
     """Conditions x morphologies of one (experiment, stage, backbone) slice of :func:`final_success`."""
     order = list(dict.fromkeys(final["morphology"]))
-    pivot = final.pivot_table(index="condition", columns="morphology", values=value, aggfunc="first")
+    pivot = final.pivot_table(
+        index="condition", columns="morphology", values=value, aggfunc="first"
+    )
     pivot = pivot.reindex(index=_natural(list(pivot.index)))
     return pivot[[m for m in _natural(order) if m in pivot.columns]]
 

@@ -67,7 +67,9 @@ COMPARISON_COLUMNS: tuple[str, ...] = (
 """Columns of :func:`paper_comparison`."""
 
 
-def paper_comparison(paper: pd.DataFrame, final: pd.DataFrame, sample: pd.DataFrame) -> pd.DataFrame:
+def paper_comparison(
+    paper: pd.DataFrame, final: pd.DataFrame, sample: pd.DataFrame
+) -> pd.DataFrame:
     """Each paper number beside ours, one row per backbone that ran it (ours empty if none did).
 
     Args:
@@ -97,7 +99,13 @@ def paper_comparison(paper: pd.DataFrame, final: pd.DataFrame, sample: pd.DataFr
                 & (final["morphology"] == p["eval_env"])
             ]
             ours = [
-                {"backbone": r["backbone"], "ours": r["mean_pct"], "ours_q25": r["q25_pct"], "ours_q75": r["q75_pct"], "n": r["n"]}
+                {
+                    "backbone": r["backbone"],
+                    "ours": r["mean_pct"],
+                    "ours_q25": r["q25_pct"],
+                    "ours_q75": r["q75_pct"],
+                    "n": r["n"],
+                }
                 for _, r in m.iterrows()
             ]
         elif p["metric"] in SC_METRICS and not sample.empty:
@@ -108,11 +116,19 @@ def paper_comparison(paper: pd.DataFrame, final: pd.DataFrame, sample: pd.DataFr
                 & (sample["target"] == p["eval_env"])
             ]
             ours = [
-                {"backbone": r["backbone"], "ours": r[SC_METRICS[p["metric"]]], "ours_q25": np.nan, "ours_q75": np.nan, "n": r["n"]}
+                {
+                    "backbone": r["backbone"],
+                    "ours": r[SC_METRICS[p["metric"]]],
+                    "ours_q25": np.nan,
+                    "ours_q75": np.nan,
+                    "n": r["n"],
+                }
                 for _, r in m.iterrows()
             ]
         if not ours:
-            ours = [{"backbone": "", "ours": np.nan, "ours_q25": np.nan, "ours_q75": np.nan, "n": 0}]
+            ours = [
+                {"backbone": "", "ours": np.nan, "ours_q25": np.nan, "ours_q75": np.nan, "n": 0}
+            ]
         rows += [{**base, **o} for o in ours]
     return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
 

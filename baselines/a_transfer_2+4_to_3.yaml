@@ -4,7 +4,8 @@
 # Arms: the paper's 2-link arm is not in its table; we use '1-1' (two links of L). 4 links: env1;
 # 3 links: env4 (all links L).
 # Chosen (the paper gives no step counts): 1M arm-steps of pretraining, 500k of fine-tuning,
-# evaluation every 10k steps. 200 test episodes and 10 seeds as in the paper.
+# evaluation every 10k steps on 50 episodes. The final test on 200 episodes and 10 seeds as in
+# the paper.
 experiment: a_transfer_2+4_to_3
 description: train on 2+4 links, zero-shot and fine-tune on 3 links vs from scratch and vs 4-only
 program: morph.train

@@ -1,7 +1,9 @@
 # The backbone ablation: experiments (a)-(d) for every registered backbone. Each included
-# experiment keeps its own name and directory (ROOT/a_transfer_2+4_to_3/...), so its gru runs are
-# the very runs a sweep of that YAML alone makes (same hash: done once). Sizes come from the
-# included files (--size smoke|full).
+# experiment keeps its own name and directory (ROOT/a_transfer_2+4_to_3/...). Only gru has the
+# paper's preset, so at full size every backbone uses its `default` preset (a like-for-like,
+# CPU-sized comparison); analysis.report labels these models gru, mlp, ... and the paper-sized
+# runs of (a)-(d) gru[paper], so the two never mix. At smoke size all use `tiny`, and the gru runs
+# are the very runs of the single YAMLs (same hash: done once).
 experiment: e_backbones
 description: (a)-(d) for gru, mlp, gnn and transformer backbones
 include:
@@ -11,3 +13,7 @@ include:
   - d_domain_randomisation.yaml
 grid:
   backbone: [gru, mlp, gnn, transformer]
+sizes:
+  full:
+    args: {preset: default}
+  smoke: {}

@@ -54,7 +54,6 @@ from morph.run_dir import (
 )
 from morph.sac import SACAgent, SACConfig, updates_due
 
-CHECKPOINT_FORMAT = 1
 LOG_EVERY_UPDATES_MIN = 1_000  # arm-steps between two rows of training metrics
 
 
@@ -87,6 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="sac.FIELD=V or backbone.FIELD=V (repeatable)")
     p.add_argument("--tag", dest="tags", action="append", default=[], metavar="KEY=VALUE", help="label stored in config.json (repeatable)")
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its checkpoint")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is fastest for these small networks)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -218,7 +218,6 @@ class Trainer:
     def save(self) -> None:
         """Write the checkpoint atomically."""
         payload = {
-            "format_version": CHECKPOINT_FORMAT,
             "backbone": self.config.backbone,
             "backbone_config": _asdict(self.backbone_config),
             "sac_config": self.sac_config.to_dict(),
@@ -410,6 +409,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m morph.train``."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
     try:
         if args.resume:
             if args.run_dir is None:

@@ -47,9 +47,10 @@ SERVO_ACCEL: float = 40_000.0
 """Angular acceleration, in rad/s^2, that each joint's effort limit gives its stretched load.
 
 :mod:`morph.envs` servos close a position error within one 1/240 s substep and stop in the next,
-so an increment of ``THETA_MAX = 0.2`` rad needs ``0.2 * 240**2 = 11,520`` rad/s^2 (more with the
-noise model and the pull of the other joints); at half this value 16-link arms already miss some
-random increments, at this value they track all of them (``python -m morph.bench env``).
+so an increment of ``THETA_MAX = 0.2`` rad needs ``0.2 * 240**2 = 11,520`` rad/s^2, more with the
+noise model and the pull of the other joints. In the servo table of ``python -m morph.bench env``,
+16-link arms miss random increments by up to 0.2 rad with a quarter of this value and track all
+of them with half of it; this value doubles that.
 """
 
 JOINT_VELOCITY: float = 100.0
@@ -258,6 +259,7 @@ def write_cached(text: str, directory: Path | None = None) -> Path:
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; the cache is for every reader
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -86,6 +86,7 @@ def test_cache_is_written_once_atomically_and_hit_after(
     assert first.name == f"{content_hash(render_urdf(PAPER_ENVS['env5']))}.urdf"
     assert first.read_text(encoding="utf-8") == render_urdf(PAPER_ENVS["env5"])
     assert sorted(os.listdir(_isolated_cache)) == [first.name]  # no temporary files left
+    assert first.stat().st_mode & 0o777 == 0o644
 
     writes: list[object] = []
     real_mkstemp = urdf.tempfile.mkstemp

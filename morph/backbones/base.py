@@ -25,6 +25,9 @@ twin critics with :func:`torch.func.stack_module_state` + :func:`torch.func.vmap
 no state onto the module, calls no ``.item()``, and branches in Python only on shapes, never on
 tensor values. (The ``gnn`` builds its graph with ``mask.nonzero()``, a data-dependent shape; it is
 vmap-able over *parameters* with an unbatched mask, which is what a twin-critic ensemble needs.)
+All four registered backbones pass that ensemble check (``tests/backbones/test_contract.py``); the
+``transformer``'s fused attention has no vmap batching rule in PyTorch 2.13 and runs through the
+slower per-sample fallback there.
 """
 
 from __future__ import annotations

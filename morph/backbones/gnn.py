@@ -26,12 +26,19 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 from torch_geometric.nn import MessagePassing, global_mean_pool
 from torch_geometric.utils import scatter
 
 from morph.backbones.base import BackboneSpec, check_config, check_inputs, check_positive
-from morph.backbones.layers import POSITION_DIM, Q_AGGREGATES, link_position_features, make_mlp
+from morph.backbones.layers import (
+    POSITION_DIM,
+    Q_AGGREGATES,
+    gru_step,
+    link_position_features,
+    make_mlp,
+)
 
 
 @dataclass(frozen=True)
@@ -88,7 +95,8 @@ class ChainConv(MessagePassing):
 
     A node's incoming messages are ``[from its parent, from its child]`` (zeros where there is
     none), each from its own MLP over ``[source state, target state]``; the node's new state is
-    ``GRUCell(messages, state)``.
+    ``GRUCell(messages, state)`` (computed by :func:`~morph.backbones.layers.gru_step`, which has
+    vmap batching rules).
 
     Args:
         hidden: node state size.
@@ -105,16 +113,22 @@ class ChainConv(MessagePassing):
     ) -> torch.Tensor:
         """New node states ``[M, H]`` from states ``x [M, H]``."""
         messages = self.propagate(edge_index, x=x, edge_dir=edge_dir)  # [M, 2H]
-        return self.update_cell(messages, x)
+        gates = F.linear(messages, self.update_cell.weight_ih, self.update_cell.bias_ih)  # [M, 3H]
+        x_rz, x_n = gates.split((2 * x.shape[-1], x.shape[-1]), dim=-1)
+        return gru_step(self.update_cell, x_rz, x_n, x)  # = self.update_cell(messages, x)
 
     def message(self, x_i: torch.Tensor, x_j: torch.Tensor, edge_dir: torch.Tensor) -> torch.Tensor:
-        """Message to target ``i`` from source ``j``: ``[E, 2H]``, one half zero by direction."""
+        """Message to target ``i`` from source ``j``: ``[E, 2H]``, one half zero by direction.
+
+        Each direction's MLP runs on that direction's edges only.
+        """
         pair = torch.cat((x_j, x_i), dim=-1)  # [E, 2H]
-        down = (edge_dir == 0).unsqueeze(-1)  # [E, 1] parent -> child
-        zero = torch.zeros((), dtype=x_i.dtype, device=x_i.device)
-        from_parent = torch.where(down, self.from_parent(pair), zero)  # [E, H]
-        from_child = torch.where(down, zero, self.from_child(pair))  # [E, H]
-        return torch.cat((from_parent, from_child), dim=-1)
+        hidden = x_i.shape[-1]
+        down = (edge_dir == 0).nonzero(as_tuple=True)[0]  # [E_down] parent -> child
+        up = (edge_dir != 0).nonzero(as_tuple=True)[0]  # [E_up] child -> parent
+        out = pair.new_zeros(pair.shape[0], 2 * hidden)  # [E, 2H]
+        out = out.index_put((down,), F.pad(self.from_parent(pair[down]), (0, hidden)))
+        return out.index_put((up,), F.pad(self.from_child(pair[up]), (hidden, 0)))
 
 
 class ChainEncoder(nn.Module):

@@ -16,11 +16,12 @@ Both GRUs are :class:`MaskedGRU`: an unrolled loop over the links with a masked 
 input projections of all links are computed in one matrix product before the loop, and the
 decoder's context, the same at every link, is projected once per arm instead of once per link; the
 gate arithmetic is PyTorch's GRU (checked against ``nn.GRU`` in ``tests/backbones/test_gru.py``)
-on the weights of an ``nn.GRUCell``. Unlike ``nn.GRU`` / ``nn.GRUCell`` (no vmap batching rule) it
-runs natively under :func:`torch.func.vmap`. Measured at batch 256, N = 4 with
-``python -m morph.bench.backbones --cases gru:default --compare-gru``: this loop is about 25 %
-faster than an ``nn.GRUCell`` loop for the actor, while ``nn.GRU`` (cuDNN/oneDNN-fused, but needing
-real-links-first and without vmap) is faster still on the encoder alone.
+on the weights of an ``nn.GRUCell``. Unlike ``nn.GRU`` (no vmap batching rule) and ``nn.GRUCell``
+(a slow per-sample vmap fallback) it runs natively under :func:`torch.func.vmap`. Measured with
+``python -m morph.bench.backbones --threads 1 --cases gru:default --compare-gru`` (batch 256,
+N = 4, on the shared 2-core build machine): as an encoder it is as fast as ``nn.GRU`` (which would
+need real links first) and faster than an ``nn.GRUCell`` loop; as the decoder, projecting the
+context once makes it about 1.9x faster than an ``nn.GRUCell`` loop on ``[context, link]``.
 
 ``trunk`` is the encoder GRU (the actor's) or the GRU (the critic's): the modules that read tokens.
 """
@@ -36,14 +37,14 @@ import torch.nn.functional as F
 from torch import nn
 
 from morph.backbones.base import BackboneSpec, check_config, check_inputs, check_positive
-from morph.backbones.layers import broadcast_globals, make_mlp, mask_links
+from morph.backbones.layers import broadcast_globals, gru_step, make_mlp, mask_links
 
 
 @dataclass(frozen=True)
 class GRUConfig:
     """Hyper-parameters of the ``gru`` backbone."""
 
-    gru_hidden: int = 64
+    gru_hidden: int = 32
     """Hidden units of every GRU (per direction)."""
     mlp_hidden: int = 256
     """Width of the deep MLP's hidden layers (actor: on the context; critic: to Q)."""
@@ -77,17 +78,14 @@ def _scan(
         ``(outputs [B, N, H], last [B, H])``: the state after each link (padded links repeat the
         previous state) and the state after the last real link in ``order``.
     """
-    h = gates_x.new_zeros(gates_x.shape[0], cell.hidden_size)  # [B, H]
+    hidden = cell.hidden_size
+    # Split and unbind once: slicing inside the loop would zero-fill a full-size gradient per slice.
+    x_rz, x_n = gates_x.split((2 * hidden, hidden), dim=-1)  # [B, N, 2H], [B, N, H]
+    x_rz, x_n, links = x_rz.unbind(1), x_n.unbind(1), mask.unsqueeze(-1).unbind(1)
+    h = gates_x.new_zeros(gates_x.shape[0], hidden)  # [B, H]
     outputs: list[torch.Tensor] = [h] * gates_x.shape[1]
     for i in order:
-        gates_h = F.linear(h, cell.weight_hh, cell.bias_hh)  # [B, 3H]
-        x_r, x_z, x_n = gates_x[:, i].chunk(3, dim=-1)  # [B, H] each
-        h_r, h_z, h_n = gates_h.chunk(3, dim=-1)  # [B, H] each
-        reset = torch.sigmoid(x_r + h_r)
-        update = torch.sigmoid(x_z + h_z)
-        candidate = torch.tanh(x_n + reset * h_n)
-        h_new = candidate + update * (h - candidate)  # (1 - z) * n + z * h
-        h = torch.where(mask[:, i, None], h_new, h)  # [B, H]
+        h = torch.where(links[i], gru_step(cell, x_rz[i], x_n[i], h), h)  # [B, H]
         outputs[i] = h
     return torch.stack(outputs, dim=1), h
 
@@ -214,7 +212,8 @@ class GRUBackbone:
     name: ClassVar[str] = "gru"
     Config: ClassVar[type] = GRUConfig
     presets: ClassVar[dict[str, GRUConfig]] = {
-        "default": GRUConfig(gru_hidden=64, mlp_hidden=256, mlp_layers=2),
+        # CPU-friendly: hidden 32 (not 64) halves the two recurrences, which dominate the actor.
+        "default": GRUConfig(gru_hidden=32, mlp_hidden=256, mlp_layers=2),
         "paper": GRUConfig(gru_hidden=28, mlp_hidden=1024, mlp_layers=4),
         "tiny": GRUConfig(gru_hidden=8, mlp_hidden=16, mlp_layers=1),
     }

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -27,6 +28,30 @@ def make_mlp(in_dim: int, hidden: int, n_layers: int, out_dim: int | None) -> nn
     if out_dim is not None:
         layers.append(nn.Linear(width, out_dim))
     return nn.Sequential(*layers)
+
+
+def gru_step(
+    cell: nn.GRUCell, x_rz: torch.Tensor, x_n: torch.Tensor, h: torch.Tensor
+) -> torch.Tensor:
+    """One GRU update with ``cell``'s weights, from precomputed input projections.
+
+    The arithmetic of ``nn.GRUCell`` (gate order r, z, n), written with plain ops so that it has
+    vmap batching rules and so that callers can compute the input projections in bulk.
+
+    Args:
+        cell: holds ``weight_hh [3H, H]`` and ``bias_hh [3H]``.
+        x_rz: ``[B, 2H]`` reset and update parts of ``W_ih x + b_ih``.
+        x_n: ``[B, H]`` candidate part of ``W_ih x + b_ih``.
+        h: ``[B, H]`` previous state.
+
+    Returns:
+        ``[B, H]`` new state ``(1 - z) * n + z * h``.
+    """
+    hidden = cell.hidden_size
+    h_rz, h_n = F.linear(h, cell.weight_hh, cell.bias_hh).split((2 * hidden, hidden), dim=-1)
+    reset, update = torch.sigmoid(x_rz + h_rz).chunk(2, dim=-1)  # [B, H] each
+    candidate = torch.tanh(x_n + reset * h_n)  # [B, H]
+    return torch.lerp(candidate, h, update)
 
 
 def mask_links(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -5,8 +5,8 @@ Run ``python -m morph.bench.backbones`` (or ``python -m morph.bench backbones``)
     --cases gru:default gru:paper mlp:default ...   backbone:preset pairs (default: every
                                                     backbone's "default" and gru's "paper")
     --batch 256 --links 4                           batch size and links per arm (all arms full)
-    --repeats 7 --iters 20 --warmup 5               timing: median over repeats of the mean of
-                                                    iters forward+backward passes
+    --repeats 7 --iters 20 --warmup 5               timing: median and min over repeats of the
+                                                    mean of iters forward+backward passes
     --threads 0                                     torch intra-op threads (0: torch's default)
     --compare-gru                                   also time the GRU encoder implementations
 
@@ -21,6 +21,7 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -31,12 +32,34 @@ from morph.backbones.gru import MaskedGRU
 from morph.layout import GLOBAL_DIM, TOKEN_DIM
 
 
+@dataclass(frozen=True)
+class CaseResult:
+    """What :func:`bench_case` measured for one ``backbone:preset``."""
+
+    case: str
+    """``backbone:preset``."""
+    actor_params: int
+    """Scalar parameters of the actor."""
+    critic_params: int
+    """Scalar parameters of one critic."""
+    actor_ms: tuple[float, float]
+    """Actor forward+backward ``(median, min)`` in ms."""
+    critic_ms: tuple[float, float]
+    """Critic forward+backward ``(median, min)`` in ms."""
+
+
 def _default_cases() -> list[str]:
     return [f"{name}:default" for name in BACKBONES] + ["gru:paper"]
 
 
-def _time_ms(step: Callable[[], None], repeats: int, iters: int, warmup: int) -> float:
-    """Median over ``repeats`` of the mean wall time of ``iters`` calls of ``step``, in ms."""
+def _time_ms(
+    step: Callable[[], None], repeats: int, iters: int, warmup: int
+) -> tuple[float, float]:
+    """``(median, min)`` over ``repeats`` of the mean wall time of ``iters`` calls, in ms.
+
+    The minimum is the better estimate on a machine shared with other jobs (contention only ever
+    adds time); the median shows how noisy the run was.
+    """
     for _ in range(warmup):
         step()
     samples = []
@@ -45,7 +68,7 @@ def _time_ms(step: Callable[[], None], repeats: int, iters: int, warmup: int) ->
         for _ in range(iters):
             step()
         samples.append((time.perf_counter() - start) / iters * 1e3)
-    return statistics.median(samples)
+    return statistics.median(samples), min(samples)
 
 
 def _batch(
@@ -71,8 +94,8 @@ def _step(module: nn.Module, inputs: Sequence[torch.Tensor]) -> Callable[[], Non
 
 def bench_case(
     case: str, batch: int, links: int, repeats: int, iters: int, warmup: int
-) -> dict[str, object]:
-    """Parameter counts and fwd+bwd times (ms) of one ``backbone:preset`` case."""
+) -> CaseResult:
+    """Parameter counts and fwd+bwd times of one ``backbone:preset`` case."""
     name, _, preset = case.partition(":")
     backbone = get_backbone(name)
     config = get_preset(name, preset or "default")
@@ -80,23 +103,26 @@ def bench_case(
     torch.manual_seed(0)
     actor, critic = backbone.build_actor(spec, config), backbone.build_critic(spec, config)
     tokens, mask, globals_, actions = _batch(batch, links, seed=0)
-    return {
-        "case": f"{name}:{preset or 'default'}",
-        "actor_params": count_parameters(actor),
-        "critic_params": count_parameters(critic),
-        "actor_ms": _time_ms(_step(actor, (tokens, mask, globals_)), repeats, iters, warmup),
-        "critic_ms": _time_ms(
+    return CaseResult(
+        case=f"{name}:{preset or 'default'}",
+        actor_params=count_parameters(actor),
+        critic_params=count_parameters(critic),
+        actor_ms=_time_ms(_step(actor, (tokens, mask, globals_)), repeats, iters, warmup),
+        critic_ms=_time_ms(
             _step(critic, (tokens, mask, globals_, actions)), repeats, iters, warmup
         ),
-    }
+    )
 
 
 def compare_gru(
-    batch: int, links: int, hidden: int, repeats: int, iters: int, warmup: int
-) -> dict[str, float]:
-    """Fwd+bwd ms of four ways to get the GRU state after each arm's last real link.
+    batch: int, links: int, hidden: int, context: int, repeats: int, iters: int, warmup: int
+) -> dict[str, tuple[float, float]]:
+    """Fwd+bwd ``(median, min)`` ms of GRU implementations on the gru backbone's two jobs.
 
-    Every other arm is one link shorter (so lengths differ); inputs are ``token + globals``.
+    Encoder: four ways to get the state after each arm's last real link from ``token + globals``.
+    Decoder: per-link states from ``[context, token + globals]`` with a ``context``-wide per-arm
+    vector, by :class:`MaskedGRU` (context projected once per arm) and by an ``nn.GRUCell`` loop
+    on the concatenated input. Every other arm is one link shorter (so lengths differ).
     """
     torch.manual_seed(0)
     x = torch.randn(batch, links, TOKEN_DIM + GLOBAL_DIM, requires_grad=True)  # [B, N, I]
@@ -125,20 +151,42 @@ def compare_gru(
         packed = pack_padded_sequence(x, lengths, batch_first=True, enforce_sorted=False)
         return gru(packed)[1][0]
 
+    ctx = torch.randn(batch, context, requires_grad=True)  # [B, C]
+    masked_dec = MaskedGRU(x.shape[-1], hidden, static_size=context)
+    cell_dec = nn.GRUCell(context + x.shape[-1], hidden)
+
+    def masked_decoder() -> torch.Tensor:
+        return masked_dec(x, mask, static=ctx)[0]
+
+    def cell_decoder() -> torch.Tensor:
+        inputs = torch.cat((ctx.unsqueeze(1).expand(-1, links, -1), x), dim=-1)  # [B, N, C + I]
+        h = x.new_zeros(batch, hidden)  # [B, H]
+        outputs = []
+        for i in range(links):
+            h = torch.where(mask[:, i, None], cell_dec(inputs[:, i], h), h)
+            outputs.append(h)
+        return torch.stack(outputs, dim=1)
+
     results = {}
     for label, fn in (
-        ("MaskedGRU (used)", masked_gru),
-        ("nn.GRUCell loop + where", cell_loop),
-        ("nn.GRU + gather at length-1", gru_gather),
-        ("nn.GRU + pack_padded_sequence", gru_packed),
+        ("encoder: MaskedGRU (used)", masked_gru),
+        ("encoder: nn.GRUCell loop + where", cell_loop),
+        ("encoder: nn.GRU + gather", gru_gather),
+        ("encoder: nn.GRU + packed", gru_packed),
+        ("decoder: MaskedGRU static (used)", masked_decoder),
+        ("decoder: nn.GRUCell loop on concat", cell_decoder),
     ):
 
         def step(fn: Callable[[], torch.Tensor] = fn) -> None:
-            x.grad = None
+            x.grad = ctx.grad = None
             fn().sum().backward()
 
         results[label] = _time_ms(step, repeats, iters, warmup)
     return results
+
+
+def _fmt(times: tuple[float, float]) -> str:
+    return f"{times[0]:.2f} / {times[1]:.2f}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -171,22 +219,23 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     print(
         f"torch {torch.__version__}, {torch.get_num_threads()} threads; batch {args.batch}, "
-        f"N={args.links}; fwd+bwd ms = median of {args.repeats} x mean of {args.iters}"
+        f"N={args.links}; fwd+bwd ms as median / min of {args.repeats} x mean of {args.iters}"
     )
-    print(f"{'case':<22}{'actor params':>14}{'critic params':>15}{'actor ms':>10}{'critic ms':>11}")
+    print(f"{'case':<22}{'actor params':>14}{'critic params':>15}{'actor ms':>16}{'critic ms':>16}")
     for case in args.cases or _default_cases():
         r = bench_case(case, args.batch, args.links, args.repeats, args.iters, args.warmup)
         print(
-            f"{r['case']:<22}{r['actor_params']:>14,}{r['critic_params']:>15,}"
-            f"{r['actor_ms']:>10.2f}{r['critic_ms']:>11.2f}"
+            f"{r.case:<22}{r.actor_params:>14,}{r.critic_params:>15,}"
+            f"{_fmt(r.actor_ms):>16}{_fmt(r.critic_ms):>16}"
         )
     if args.compare_gru:
-        hidden = get_preset("gru", "default").gru_hidden
-        print(f"\nGRU encoder alone (hidden {hidden}), fwd+bwd ms:")
+        config = get_preset("gru", "default")
+        hidden, context = config.gru_hidden, config.mlp_hidden
+        print(f"\nGRU layers alone (gru:default, hidden {hidden}, context {context}), fwd+bwd ms:")
         for label, ms in compare_gru(
-            args.batch, args.links, hidden, args.repeats, args.iters, args.warmup
+            args.batch, args.links, hidden, context, args.repeats, args.iters, args.warmup
         ).items():
-            print(f"  {label:<34}{ms:>8.2f}")
+            print(f"  {label:<36}{_fmt(ms):>16}")
     return 0
 
 

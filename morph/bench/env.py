@@ -21,9 +21,10 @@ For each N it prints
 * ``numpy FK``: arm-steps/s of batched forward kinematics of K arms in NumPy
   (:func:`morph.envs.kinematics.batched_link_points`), a floor no simulator-backed step can beat;
 
-and a servo table: the largest joint tracking error ``|realised - commanded|`` over random
-actions, and the step time, with PyBullet's exact MLCP solver (Dantzig, used) and its default
-iterative one (50 projected Gauss-Seidel iterations).
+and a servo table: the largest joint tracking error ``|realised - commanded|`` over 300 random
+actions and the mean step time (one run, not best-of), with PyBullet's exact MLCP solver
+(Dantzig, used) and its default iterative one (50 projected Gauss-Seidel iterations), and with
+the force limits of :func:`morph.urdf.joint_efforts` scaled by 1 (used), 0.5 and 0.25.
 
 Times are wall-clock on the machine the command runs on. Each figure is the best of the repeats:
 other processes sharing the CPU only ever slow a repeat down, so the fastest one is the least
@@ -51,6 +52,14 @@ from morph.morphology import MAX_LINKS, THETA_MAX, L, Morphology
 
 DEFAULT_NS: tuple[int, ...] = (2, 3, 4, 8, 16)
 """Link counts benchmarked by default."""
+
+SERVO_CASES: tuple[tuple[str, float], ...] = (
+    ("dantzig", 1.0),
+    ("dantzig", 0.5),
+    ("dantzig", 0.25),
+    ("pgs50", 1.0),
+)
+"""Servo table rows: (solver, force-limit scale). Scale 1 is what the envs use."""
 
 
 def _best_rate(run: Callable[[], float], repeats: int) -> float:
@@ -160,8 +169,15 @@ def bench_numpy_fk(n: int, k: int, steps: int, repeats: int) -> float:
     return _best_rate(run, repeats)
 
 
-def bench_servo(n: int, steps: int, solver: str) -> dict[str, float]:
-    """Largest tracking error and step time of the position servos with ``solver``."""
+def bench_servo(n: int, steps: int, solver: str, force_scale: float = 1.0) -> dict[str, Any]:
+    """Largest tracking error and step time of the position servos.
+
+    Args:
+        n: link count (links of length L).
+        steps: random control steps.
+        solver: ``"dantzig"`` (the envs' exact solver) or ``"pgs50"`` (PyBullet's default).
+        force_scale: multiplies every joint's force limit (1: the URDF effort limits).
+    """
     morphology = Morphology((L,) * n)
     client = physics.connect()
     try:
@@ -173,6 +189,7 @@ def bench_servo(n: int, steps: int, solver: str) -> dict[str, float]:
                     physicsClientId=client,
                 )
         arm = physics.Arm(client, morphology)
+        arm._forces = [f * force_scale for f in arm._forces]
         rng = np.random.default_rng(n)
         q = rng.uniform(-np.pi, np.pi, size=n).tolist()
         arm.reset(q)
@@ -188,7 +205,12 @@ def bench_servo(n: int, steps: int, solver: str) -> dict[str, float]:
             worst = max(worst, max(abs(a - b) for a, b in zip(q, target, strict=True)))
     finally:
         physics.disconnect(client)
-    return {"max_error_rad": worst, "step_us": 1e6 * elapsed / steps}
+    return {
+        "solver": solver,
+        "force_scale": force_scale,
+        "max_error_rad": worst,
+        "step_us": 1e6 * elapsed / steps,
+    }
 
 
 def run(ns: Sequence[int], k: int, steps: int, repeats: int) -> dict[str, Any]:
@@ -206,10 +228,8 @@ def run(ns: Sequence[int], k: int, steps: int, repeats: int) -> dict[str, Any]:
         rows.append(row)
     servo = []
     for n in ns:
-        for solver in ("dantzig", "pgs50"):
-            servo.append(
-                {"n_links": n, "solver": solver, **bench_servo(n, min(steps, 300), solver)}
-            )
+        for solver, scale in SERVO_CASES:
+            servo.append({"n_links": n, **bench_servo(n, min(steps, 300), solver, scale)})
     return {
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
@@ -244,10 +264,11 @@ def format_results(results: dict[str, Any]) -> str:
             f"{r['numpy_fk_arm_steps_per_s']:>15,.0f}"
         )
     lines += ["", "(vec and numpy FK columns: arm-steps/s)", ""]
-    lines.append(f"{'N':>3}{'solver':>9}{'max servo error rad':>21}{'step us':>9}")
+    lines.append(f"{'N':>3}{'solver':>9}{'force':>7}{'max servo error rad':>21}{'step us':>9}")
     for s in results["servo"]:
         lines.append(
-            f"{s['n_links']:>3}{s['solver']:>9}{s['max_error_rad']:>21.2e}{s['step_us']:>9.1f}"
+            f"{s['n_links']:>3}{s['solver']:>9}{s['force_scale']:>7.2f}"
+            f"{s['max_error_rad']:>21.2e}{s['step_us']:>9.1f}"
         )
     return "\n".join(lines)
 

@@ -15,14 +15,14 @@ Chosen constants (see ``docs/env.md``):
   no velocities, is then the full state). The force limit of each joint is its URDF effort limit
   (:func:`morph.urdf.joint_efforts`).
 * The constraint solver is PyBullet's exact MLCP solver (Dantzig) rather than its default iterative
-  one: with 50 projected Gauss-Seidel iterations the coupled joint motors of a 4-link arm miss
-  their target by up to 0.1 rad, with the exact solver by less than 1e-12 rad (measured by
-  ``python -m morph.bench env``), and it is also faster on these small chains.
+  one: the joint motors of a chain are coupled, and with 50 projected Gauss-Seidel iterations an
+  8-link arm misses its targets by up to 0.4 rad, with the exact solver by less than 1e-14 rad;
+  the exact solver is also faster on these small chains (``python -m morph.bench env``).
 * No contacts: self-collision is off and every link's collision filter is cleared, so arms
   sharing a client never touch (the reach task has no obstacles). The links keep their collision
   shapes all the same: Bullet forms its simulation islands from them, and without any, all arms
   of a shared client become one island whose joint motors are solved as one constraint system
-  (about 4x slower at 16 arms of 16 links).
+  (4x slower at 16 arms of 16 links in an exploratory run).
 """
 
 from __future__ import annotations

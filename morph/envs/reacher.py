@@ -78,8 +78,8 @@ class PlanarReacherEnv(gym.Env[np.ndarray, np.ndarray]):
         reach = self.morphology.reach
         slack = 1e-6 * reach
         # Per link: p_i within the reach disc, g - p_i within twice that; then hold in [0, 1].
-        low = np.array([-reach, -reach, -2 * reach, -2 * reach] * n + [0.0]) - slack
-        high = np.array([reach, reach, 2 * reach, 2 * reach] * n + [1.0]) + slack
+        low = np.array([-reach, -reach, -2 * reach, -2 * reach] * n + [0.0]) - slack  # [4N + 1]
+        high = np.array([reach, reach, 2 * reach, 2 * reach] * n + [1.0]) + slack  # [4N + 1]
         self.observation_space = gym.spaces.Box(
             low.astype(np.float32), high.astype(np.float32), dtype=np.float32
         )

@@ -15,9 +15,11 @@ sampler, arm ``k`` draws a new morphology at every episode start from its own se
 single env.
 
 Physics layout: ``"per_arm"`` gives every arm its own PyBullet client; ``"shared"`` loads all arms
-into one client and advances them with one ``stepSimulation`` call (arms have no collision shapes,
-so they cannot touch). Both give the same trajectories; :data:`DEFAULT_LAYOUT` is the faster one
-in ``python -m morph.bench env`` (see ``docs/benchmarks.md``).
+into one client, :data:`ARM_SPACING` apart, and advances them with one ``stepSimulation`` call
+(their collision filters are cleared, so they never touch, and each arm stays its own simulation
+island, so the solver works arm by arm). Both give the same trajectories, bit for bit in the
+tests; :data:`DEFAULT_LAYOUT` is the faster one in ``python -m morph.bench env`` (see
+``docs/benchmarks.md``).
 """
 
 from __future__ import annotations
@@ -280,18 +282,18 @@ class MultiMorphologyVectorEnv:
             physics.step(client)
 
         k_envs = self.num_envs
-        tokens, globals_ = self._new_buffers()
-        final_tokens, final_globals = self._new_buffers()
-        final_mask = self._mask.copy()
-        reward = np.zeros(k_envs, dtype=np.float32)
-        terminated = np.zeros(k_envs, dtype=bool)
-        truncated = np.zeros(k_envs, dtype=bool)
-        is_success = np.zeros(k_envs, dtype=bool)
-        distance = np.zeros(k_envs, dtype=np.float64)
-        hold = np.zeros(k_envs, dtype=np.int64)
-        n_links = np.zeros(k_envs, dtype=np.int64)
-        episode_return = np.zeros(k_envs, dtype=np.float64)
-        episode_length = np.zeros(k_envs, dtype=np.int64)
+        tokens, globals_ = self._new_buffers()  # [K, N_max, 4], [K, G]
+        final_tokens, final_globals = self._new_buffers()  # [K, N_max, 4], [K, G]
+        final_mask = self._mask.copy()  # [K, N_max]: the arms that acted
+        reward = np.zeros(k_envs, dtype=np.float32)  # [K]
+        terminated = np.zeros(k_envs, dtype=bool)  # [K]
+        truncated = np.zeros(k_envs, dtype=bool)  # [K]
+        is_success = np.zeros(k_envs, dtype=bool)  # [K]
+        distance = np.zeros(k_envs, dtype=np.float64)  # [K]
+        hold = np.zeros(k_envs, dtype=np.int64)  # [K]
+        n_links = np.zeros(k_envs, dtype=np.int64)  # [K]
+        episode_return = np.zeros(k_envs, dtype=np.float64)  # [K]
+        episode_length = np.zeros(k_envs, dtype=np.int64)  # [K]
         labels: list[str] = []
         for k, episode in enumerate(episodes):
             arm = arms[k]

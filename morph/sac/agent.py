@@ -391,16 +391,27 @@ class SACAgent:
 
         Keeps this agent's optimisers, temperature (``config.init_alpha``), counter, generator and
         fine-tune mode; the saved ``log_alpha`` is in ``state["alpha"]["log_alpha"]`` for a
-        trainer that wants to start from it.
+        trainer that wants to start from it. ``spec.n_max`` may differ from the saved one (to
+        fine-tune or evaluate on longer arms): backbones whose weights do not depend on it load
+        fine, the others (``mlp``) fail with a ValueError naming the mismatch.
         """
-        self._check_compatible(state)
-        self.actor.load_state_dict(state["actor"])
-        for module, saved in zip(self.critics, state["critics"], strict=True):
-            module.load_state_dict(saved)
-        for module, saved in zip(self.target_critics, state["target_critics"], strict=True):
-            module.load_state_dict(saved)
+        self._check_compatible(state, same_n_max=False)
+        pairs = [(self.actor, state["actor"], "actor")]
+        pairs += [(m, sd, "critic") for m, sd in zip(self.critics, state["critics"], strict=True)]
+        pairs += [
+            (m, sd, "target critic")
+            for m, sd in zip(self.target_critics, state["target_critics"], strict=True)
+        ]
+        for module, saved, what in pairs:
+            try:
+                module.load_state_dict(saved)
+            except RuntimeError as err:
+                raise ValueError(
+                    f"the saved {what} does not fit this agent (saved spec {state.get('spec')}, "
+                    f"this agent's {dataclasses.asdict(self.spec)}): {str(err).splitlines()[0]}"
+                ) from None
 
-    def _check_compatible(self, state: dict[str, Any]) -> None:
+    def _check_compatible(self, state: dict[str, Any], *, same_n_max: bool = True) -> None:
         if state.get("backbone") != self.backbone_name:
             raise ValueError(
                 f"state is of backbone {state.get('backbone')!r}; this agent uses "
@@ -411,10 +422,13 @@ class SACAgent:
             raise ValueError(
                 f"state has backbone config {state.get('backbone_config')}; this agent has {mine}"
             )
-        if state.get("spec") != dataclasses.asdict(self.spec):
-            raise ValueError(
-                f"state has spec {state.get('spec')}; this agent has {dataclasses.asdict(self.spec)}"
-            )
+        spec = dataclasses.asdict(self.spec)
+        saved = dict(state.get("spec") or {})
+        if not same_n_max:
+            saved.pop("n_max", None)
+            spec.pop("n_max")
+        if saved != spec:
+            raise ValueError(f"state has spec {state.get('spec')}; this agent has {self.spec}")
 
     @classmethod
     def from_state_dict(

@@ -33,13 +33,41 @@ def build_parser() -> argparse.ArgumentParser:
         description="Expand a sweep YAML (grid x stages) into runs and execute them idempotently.",
     )
     p.add_argument("yaml", type=Path, help="experiment or composite YAML, e.g. baselines/a_*.yaml")
-    p.add_argument("--executor", choices=sorted(EXECUTORS), default="local", help="where runs execute (default local: a process pool)")
-    p.add_argument("--workers", type=int, default=None, help="runs at once (local) or CPUs of a local Ray; default: the CPU count")
-    p.add_argument("--address", default=None, help="join this Ray cluster (ray executor), e.g. 'auto' or 'ray://host:10001'")
-    p.add_argument("--size", default=DEFAULT_SIZE, help=f"a size of the YAML, e.g. smoke or full (default {DEFAULT_SIZE})")
-    p.add_argument("--root", type=Path, default=Path(DEFAULT_ROOT), help=f"run root (default {DEFAULT_ROOT}/)")
-    p.add_argument("--retry-failed", action="store_true", help="rerun runs that failed before (not-yet-run runs always run)")
-    p.add_argument("--dry-run", action="store_true", help="print the runs and what would happen; run and write nothing")
+    p.add_argument(
+        "--executor",
+        choices=sorted(EXECUTORS),
+        default="local",
+        help="where runs execute (default local: a process pool)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="runs at once (local) or CPUs of a local Ray; default: the CPU count",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="join this Ray cluster (ray executor), e.g. 'auto' or 'ray://host:10001'",
+    )
+    p.add_argument(
+        "--size",
+        default=DEFAULT_SIZE,
+        help=f"a size of the YAML, e.g. smoke or full (default {DEFAULT_SIZE})",
+    )
+    p.add_argument(
+        "--root", type=Path, default=Path(DEFAULT_ROOT), help=f"run root (default {DEFAULT_ROOT}/)"
+    )
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="rerun runs that failed before (not-yet-run runs always run)",
+    )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the runs and what would happen; run and write nothing",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -63,7 +91,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             if p.due:
                 print(f"         python -m {p.spec.program} {' '.join(p.record.args)}")
         due = sum(p.due for p in planned)
-        print(f"{len(planned)} runs ({sweep.name}, size {sweep.size}): {due} to run, {len(planned) - due} not")
+        print(
+            f"{len(planned)} runs ({sweep.name}, size {sweep.size}): {due} to run, {len(planned) - due} not"
+        )
         return 0
     try:
         executor = make_executor(args.executor, workers=args.workers, address=args.address)
@@ -71,12 +101,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     try:
-        records = run_sweep(sweep, args.root, executor, retry_failed=args.retry_failed, progress=not args.no_progress)
+        records = run_sweep(
+            sweep,
+            args.root,
+            executor,
+            retry_failed=args.retry_failed,
+            progress=not args.no_progress,
+        )
     finally:
         executor.close()
     counts = summarise(records)
     index = args.root.absolute() / sweep.name / INDEX_CSV
-    print(f"{sweep.name} ({sweep.size}): " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + f"; index {index}")
+    print(
+        f"{sweep.name} ({sweep.size}): "
+        + ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+        + f"; index {index}"
+    )
     for rec in records:
         if rec.status != STATUS_DONE:
             first = rec.error.splitlines()[0] if rec.error else rec.note

@@ -141,7 +141,9 @@ def run_job(job: Job) -> JobResult:
         stderr_path = run_dir / STDERR_FILE
         offset = stderr_path.stat().st_size if stderr_path.exists() else 0
         with (run_dir / STDOUT_FILE).open("ab") as out, stderr_path.open("ab") as err:
-            proc = subprocess.run(command, stdout=out, stderr=err, env=env, cwd=job.cwd, check=False)
+            proc = subprocess.run(
+                command, stdout=out, stderr=err, env=env, cwd=job.cwd, check=False
+            )
         wall = time.monotonic() - start
         if proc.returncode != 0:
             tail = _tail(stderr_path, offset)

@@ -188,45 +188,61 @@ def run_sweep(
 
     waiting = list(due)
     running: set[str] = set()
+
+    def start(rid: str) -> None:
+        spec = planned[rid].spec
+        ckpt = spec.checkpoint_arg(root)
+        if ckpt is not None and not Path(cwd, ckpt).exists():
+            finish(
+                rid,
+                STATUS_FAILED,
+                error=f"init_from checkpoint {ckpt} does not exist",
+                note="not started",
+            )
+            return
+        executor.submit(_job(spec, root, planned[rid].resume, cwd))
+        running.add(rid)
+        records[rid].note = "running"
+
+    def dispatch() -> None:
+        """Start each waiting run whose dependency is done; skip those whose dependency is not."""
+        moved = True
+        while moved:  # a skip can unblock (skip) its own dependents in the next pass
+            moved = False
+            for rid in list(waiting):
+                dep, state = _dependency(planned[rid].spec, records)
+                if state == STATUS_PENDING:
+                    continue
+                waiting.remove(rid)
+                moved = True
+                if state == STATUS_DONE:
+                    start(rid)
+                else:
+                    finish(rid, STATUS_SKIPPED, note=f"dependency {dep} {state}", error="")
+
     try:
         save()
         while True:
-            changed = True
-            while changed:
-                changed = False
-                for rid in list(waiting):
-                    spec = planned[rid].spec
-                    dep = spec.init_from if spec.init_kind == "run" else None
-                    dep_status = STATUS_DONE
-                    if dep is not None:
-                        dep_status = records[dep].status if dep in records else STATUS_FAILED
-                    if dep_status in (STATUS_FAILED, STATUS_SKIPPED):
-                        waiting.remove(rid)
-                        finish(rid, STATUS_SKIPPED, note=f"dependency {dep} {dep_status}", error="")
-                        changed = True
-                    elif dep_status == STATUS_DONE:
-                        waiting.remove(rid)
-                        ckpt = spec.checkpoint_arg(root)
-                        if ckpt is not None and not Path(cwd, ckpt).exists():
-                            finish(rid, STATUS_FAILED, error=f"init_from checkpoint {ckpt} does not exist", note="not started")
-                        else:
-                            executor.submit(_job(spec, root, planned[rid].resume, cwd))
-                            running.add(rid)
-                            records[rid].note = "running"
-                        changed = True
-            if changed or not running:
-                save()
+            dispatch()
+            save()
             if not running:
                 break
             for result in executor.wait_any():
                 running.discard(result.run_id)
                 _record_result(records[result.run_id], result, planned[result.run_id].resume)
                 bar.count(records[result.run_id].status)
-            save()
     finally:
         bar.close()
         save()
     return [records[r.run_id] for r in sweep.runs]
+
+
+def _dependency(spec: RunSpec, records: Mapping[str, RunRecord]) -> tuple[str | None, str]:
+    """The dependency's run id and status: ``done`` when there is none to wait for."""
+    if spec.init_kind != "run" or spec.init_from is None:
+        return None, STATUS_DONE
+    rec = records.get(spec.init_from)
+    return spec.init_from, STATUS_FAILED if rec is None else rec.status
 
 
 def _record_result(rec: RunRecord, result: JobResult, resumed: bool) -> None:

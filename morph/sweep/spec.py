@@ -68,6 +68,7 @@ import hashlib
 import itertools
 import json
 import re
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -591,16 +592,20 @@ def _parse_tags(where: str, data: Any, *, allow_auto: bool = False) -> dict[str,
     out: dict[str, str] = {}
     for key, value in data.items():
         if not isinstance(key, str) or not key or "=" in key:
-            raise SpecError(f"{where}: tag names must be non-empty strings without '='; got {key!r}")
+            raise SpecError(
+                f"{where}: tag names must be non-empty strings without '='; got {key!r}"
+            )
         if key in AUTO_TAGS and not allow_auto:
-            raise SpecError(f"{where}: tag '{key}' is set by the sweep; the automatic tags are {', '.join(AUTO_TAGS)}")
+            raise SpecError(
+                f"{where}: tag '{key}' is set by the sweep; the automatic tags are {', '.join(AUTO_TAGS)}"
+            )
         if not _is_scalar(value):
             raise SpecError(f"{where}.{key}: expected a scalar tag value; got {value!r}")
         out[key] = _cli(value)
     return out
 
 
-def _parse_grid(where: str, data: Any, base: Path) -> dict[str, list[Any]]:
+def _parse_grid(where: str, data: Any) -> dict[str, list[Any]]:
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -666,7 +671,7 @@ def _parse_resources(where: str, data: Any) -> dict[str, float]:
     return out
 
 
-def _parse_override(where: str, data: Any, base: Path, *, stage_level: bool = False) -> _Override:
+def _parse_override(where: str, data: Any, *, stage_level: bool = False) -> _Override:
     if data is None:
         return _EMPTY
     _check_keys(where, data, _STAGE_OVERRIDE_KEYS if stage_level else _OVERRIDE_KEYS)
@@ -675,23 +680,23 @@ def _parse_override(where: str, data: Any, base: Path, *, stage_level: bool = Fa
     if not isinstance(raw_stages, dict):
         raise SpecError(f"{where}.stages: expected a mapping stage name -> {{args, grid}}")
     for name, sub in raw_stages.items():
-        stages[str(name)] = _parse_override(f"{where}.stages.{name}", sub, base, stage_level=True)
+        stages[str(name)] = _parse_override(f"{where}.stages.{name}", sub, stage_level=True)
     return _Override(
         args=_parse_args(f"{where}.args", data.get("args")),
-        grid=_parse_grid(f"{where}.grid", data.get("grid"), base),
+        grid=_parse_grid(f"{where}.grid", data.get("grid")),
         tags=_parse_tags(f"{where}.tags", data.get("tags")),
         resources=_parse_resources(f"{where}.resources", data.get("resources")),
         stages=stages,
     )
 
 
-def _parse_sizes(where: str, data: Any, base: Path) -> dict[str, _Override] | None:
+def _parse_sizes(where: str, data: Any) -> dict[str, _Override] | None:
     if data is None:
         return None
     if not isinstance(data, dict) or not data:
         raise SpecError(f"{where}: expected a non-empty mapping size name -> overrides")
     return {
-        _require_name(k, f"{where} key"): _parse_override(f"{where}.{k}", v, base)
+        _require_name(k, f"{where} key"): _parse_override(f"{where}.{k}", v)
         for k, v in data.items()
     }
 
@@ -702,11 +707,17 @@ def _parse_experiment(doc: dict[str, Any], path: Path) -> _Experiment:
     name = _require_name(doc["experiment"], f"{where}: 'experiment'")
     program = doc.get("program", DEFAULT_PROGRAM)
     if not isinstance(program, str) or not re.match(r"^[A-Za-z_][\w.]*$", program):
-        raise SpecError(f"{where}: 'program' must be a module name like 'morph.train'; got {program!r}")
+        raise SpecError(
+            f"{where}: 'program' must be a module name like 'morph.train'; got {program!r}"
+        )
     env = doc.get("env") or {}
-    if not isinstance(env, dict) or not all(isinstance(k, str) and _is_scalar(v) for k, v in env.items()):
+    if not isinstance(env, dict) or not all(
+        isinstance(k, str) and _is_scalar(v) for k, v in env.items()
+    ):
         raise SpecError(f"{where}: 'env' must map variable names to scalar values; got {env!r}")
-    base = _parse_override(where, {k: doc[k] for k in ("args", "grid", "tags", "resources") if k in doc}, path)
+    base = _parse_override(
+        where, {k: doc[k] for k in ("args", "grid", "tags", "resources") if k in doc}
+    )
     raw_stages = doc["stages"]
     if not isinstance(raw_stages, list) or not raw_stages:
         raise SpecError(f"{where}: 'stages' must be a non-empty list of stages")
@@ -744,7 +755,7 @@ def _parse_experiment(doc: dict[str, Any], path: Path) -> _Experiment:
             _Stage(
                 name=sname,
                 args=_parse_args(f"{swhere}.args", raw.get("args")),
-                grid=_parse_grid(f"{swhere}.grid", raw.get("grid"), path),
+                grid=_parse_grid(f"{swhere}.grid", raw.get("grid")),
                 tags=_parse_tags(f"{swhere}.tags", raw.get("tags")),
                 variants=tuple(variants),
                 init=_parse_init(f"{swhere}.init_from", raw.get("init_from")),
@@ -757,9 +768,13 @@ def _parse_experiment(doc: dict[str, Any], path: Path) -> _Experiment:
         for init in inits:
             if isinstance(init, InitFrom) and init.stage not in earlier:
                 if init.stage in (s.name for s in stages):
-                    raise SpecError(f"{where}: stage {stage.name!r}: init_from stage {init.stage!r} must come before stage {stage.name!r}")
-                raise SpecError(f"{where}: stage {stage.name!r}: init_from names unknown stage {init.stage!r}; stages are {[s.name for s in stages]}")
-    sizes = _parse_sizes(f"{where}: sizes", doc.get("sizes"), path)
+                    raise SpecError(
+                        f"{where}: stage {stage.name!r}: init_from stage {init.stage!r} must come before stage {stage.name!r}"
+                    )
+                raise SpecError(
+                    f"{where}: stage {stage.name!r}: init_from names unknown stage {init.stage!r}; stages are {[s.name for s in stages]}"
+                )
+    sizes = _parse_sizes(f"{where}: sizes", doc.get("sizes"))
     return _Experiment(
         name=name,
         program=program,
@@ -780,14 +795,22 @@ def _parse_composite(doc: dict[str, Any], path: Path) -> _Composite:
     includes = doc["include"]
     if isinstance(includes, str):
         includes = [includes]
-    if not isinstance(includes, list) or not includes or not all(isinstance(p, str) for p in includes):
-        raise SpecError(f"{where}: 'include' must be a non-empty list of YAML paths; got {includes!r}")
-    base = _parse_override(where, {k: doc[k] for k in ("args", "grid", "tags", "resources") if k in doc}, path)
+    if (
+        not isinstance(includes, list)
+        or not includes
+        or not all(isinstance(p, str) for p in includes)
+    ):
+        raise SpecError(
+            f"{where}: 'include' must be a non-empty list of YAML paths; got {includes!r}"
+        )
+    base = _parse_override(
+        where, {k: doc[k] for k in ("args", "grid", "tags", "resources") if k in doc}
+    )
     return _Composite(
         name=name,
         includes=tuple(path.parent / p for p in includes),
         base=base,
-        sizes=_parse_sizes(f"{where}: sizes", doc.get("sizes"), path),
+        sizes=_parse_sizes(f"{where}: sizes", doc.get("sizes")),
         source=path,
     )
 
@@ -795,10 +818,14 @@ def _parse_composite(doc: dict[str, Any], path: Path) -> _Composite:
 # ----------------------------------------------------------------------------- expansion
 
 
-def _size_layer(sizes: Mapping[str, _Override] | None, size: str, where: Path, *, strict: bool) -> list[_Override]:
+def _size_layer(
+    sizes: Mapping[str, _Override] | None, size: str, where: Path, *, strict: bool
+) -> list[_Override]:
     if sizes is None:
         if strict and size != DEFAULT_SIZE:
-            raise SpecError(f"{where}: defines no 'sizes', so only --size {DEFAULT_SIZE} is valid; got {size!r}")
+            raise SpecError(
+                f"{where}: defines no 'sizes', so only --size {DEFAULT_SIZE} is valid; got {size!r}"
+            )
         return []
     if size not in sizes:
         raise SpecError(f"{where}: unknown size {size!r}; this YAML defines sizes {sorted(sizes)}")
@@ -842,97 +869,160 @@ def _short_name(parts: Sequence[str]) -> str:
     return text[:_MAX_SHORT_NAME].rstrip("_-.")
 
 
+@dataclass(frozen=True)
+class _StageLayers:
+    """What every run of one stage shares once the size and composite layers are applied."""
+
+    grid: Mapping[str, list[Any]]
+    args_before: tuple[Mapping[str, Any], ...]  # below the variant's args
+    args_after: tuple[Mapping[str, Any], ...]  # above them
+    tags_before: tuple[Mapping[str, str], ...]
+    tags_after: tuple[Mapping[str, str], ...]
+    resources: Mapping[str, float]
+
+
+def _stage_layers(exp: _Experiment, stage: _Stage, layers: Sequence[_Override]) -> _StageLayers:
+    grid: dict[str, list[Any]] = {**exp.base.grid, **stage.grid}
+    args_after: list[Mapping[str, Any]] = []
+    tags_after: list[Mapping[str, str]] = []
+    res: dict[str, float] = {**exp.base.resources, **stage.resources}
+    for layer in layers:
+        sub = layer.stages.get(stage.name, _EMPTY)
+        grid.update(layer.grid)
+        grid.update(sub.grid)
+        args_after += [layer.args, sub.args]
+        tags_after.append(layer.tags)
+        res.update(layer.resources)
+    return _StageLayers(
+        grid=grid,
+        args_before=(exp.base.args, stage.args),
+        args_after=tuple(args_after),
+        tags_before=(exp.base.tags, stage.tags),
+        tags_after=tuple(tags_after),
+        resources=res,
+    )
+
+
+def _init_label(value: InitSpec) -> tuple[str, str]:
+    """The tag and the short-name part of an ``init_from`` grid value."""
+    if value is None:
+        return "scratch", "scratch"
+    if isinstance(value, InitFrom):
+        return value.describe(), value.stage
+    return value, Path(value).stem
+
+
+def _check_variants(
+    where: str, variants: Sequence[_Variant], grid: Mapping[str, list[Any]]
+) -> None:
+    for variant in variants:
+        clash = sorted(set(variant.args) & set(grid))
+        if clash:
+            raise SpecError(
+                f"{where}: variant {variant.name!r} sets {clash}, which are grid axes; a value "
+                "may come from the variant or the grid, not both"
+            )
+        if variant.has_init and "init_from" in grid:
+            raise SpecError(
+                f"{where}: variant {variant.name!r} sets init_from, which is a grid axis"
+            )
+
+
 def _expand_experiment(exp: _Experiment, size: str, outer: Sequence[_Override]) -> list[RunSpec]:
     layers = [*_size_layer(exp.sizes, size, exp.source, strict=True), *outer]
     runs: list[RunSpec] = []
     by_stage: dict[str, list[RunSpec]] = {}
     for stage in exp.stages:
         where = f"{exp.source}: stage {stage.name!r}"
-        grid: dict[str, list[Any]] = {**exp.base.grid, **stage.grid}
-        arg_layers: list[Mapping[str, Any]] = []
-        tag_layers: list[Mapping[str, str]] = [exp.base.tags, stage.tags]
-        res: dict[str, float] = {**exp.base.resources, **stage.resources}
-        for layer in layers:
-            sub = layer.stages.get(stage.name, _EMPTY)
-            grid.update(layer.grid)
-            grid.update(sub.grid)
-            arg_layers += [layer.args, sub.args]
-            tag_layers.append(layer.tags)
-            res.update(layer.resources)
+        shared = _stage_layers(exp, stage, layers)
         variants = stage.variants or (_Variant(None, {}, {}, False, None),)
-        for variant in variants:
-            clash = sorted(set(variant.args) & set(grid))
-            if clash:
-                raise SpecError(f"{where}: variant {variant.name!r} sets {clash}, which are grid axes; a value may come from the variant or the grid, not both")
-            if variant.has_init and "init_from" in grid:
-                raise SpecError(f"{where}: variant {variant.name!r} sets init_from, which is a grid axis")
-        axes = list(grid)
-        stage_runs: list[RunSpec] = []
-        for combo in itertools.product(*(grid[a] for a in axes)):
-            values = dict(zip(axes, combo, strict=True))
-            for variant in variants:
-                merged = _merge_args(exp.base.args, stage.args, variant.args, *arg_layers)
-                init: InitSpec = variant.init if variant.has_init else stage.init
-                extra_tags: dict[str, str] = {}
-                extra_name: list[str] = []
-                for axis, value in values.items():
-                    if axis == "init_from":
-                        init = value
-                        label = "scratch" if value is None else value.describe() if isinstance(value, InitFrom) else value
-                        extra_tags["init_from"] = label
-                        extra_name.append("scratch" if value is None else (value.stage if isinstance(value, InitFrom) else Path(value).stem))
-                    elif axis.startswith("set."):
-                        merged["set"][axis[4:]] = value
-                        extra_tags[axis[4:]] = _cli(value)
-                        extra_name.append(_cli(value))
-                    else:
-                        merged[axis] = value
-                        if axis not in ("backbone", "seed"):
-                            extra_tags[axis] = _cli(value)
-                            extra_name.append(_cli(value))
-                missing = [k for k in REQUIRED_ARGS if k not in merged]
-                if missing:
-                    raise SpecError(f"{where}: a run lacks required argument(s) {missing}; set them in 'args' or 'grid' (every run needs {', '.join(REQUIRED_ARGS)})")
-                sets = {k: _cli(v) for k, v in merged.pop("set").items()}
-                args = {k: _cli(v) for k, v in merged.items()}
-                tags: dict[str, str] = {}
-                for layer_tags in (*tag_layers[:2], variant.tags, *tag_layers[2:]):
-                    tags.update(layer_tags)
-                for key, value in extra_tags.items():
-                    tags.setdefault(key, value)
-                if "condition" not in tags:
-                    tags["condition"] = variant.name or ("scratch" if init is None else "pretrained")
-                tags.update(
-                    experiment=exp.name,
-                    stage=stage.name,
-                    size=size,
-                    backbone=args["backbone"],
-                    seed=args["seed"],
-                )
-                name = _short_name([args["backbone"], variant.name or tags["condition"], *extra_name, f"s{args['seed']}"])
-                init_id, kind = _resolve_init(where, init, args, tags, by_stage, exp.stages, stage.name)
-                stage_runs.append(
-                    RunSpec(
-                        experiment=exp.name,
-                        stage=stage.name,
-                        name=name,
-                        program=exp.program,
-                        args=args,
-                        sets=sets,
-                        tags=tags,
-                        init_from=init_id,
-                        init_kind=kind,
-                        resources=Resources(**res),
-                        env=dict(exp.env),
-                    )
-                )
-        ids = [r.run_id for r in stage_runs]
-        dupes = sorted({i for i in ids if ids.count(i) > 1})
+        _check_variants(where, variants, shared.grid)
+        axes = list(shared.grid)
+        stage_runs = [
+            _make_run(
+                exp, stage, variant, shared, dict(zip(axes, combo, strict=True)), size, by_stage
+            )
+            for combo in itertools.product(*(shared.grid[a] for a in axes))
+            for variant in variants
+        ]
+        counts = Counter(r.run_id for r in stage_runs)
+        dupes = sorted(i for i, n in counts.items() if n > 1)
         if dupes:
-            raise SpecError(f"{where}: the grid yields identical runs {dupes}; give the variants different arguments or tags")
+            raise SpecError(
+                f"{where}: the grid yields identical runs {dupes}; give the variants different "
+                "arguments or tags"
+            )
         by_stage[stage.name] = stage_runs
         runs += stage_runs
     return runs
+
+
+def _make_run(
+    exp: _Experiment,
+    stage: _Stage,
+    variant: _Variant,
+    shared: _StageLayers,
+    values: Mapping[str, Any],
+    size: str,
+    by_stage: Mapping[str, list[RunSpec]],
+) -> RunSpec:
+    """One run: the merged arguments and tags, the grid values on top, the dependency resolved."""
+    where = f"{exp.source}: stage {stage.name!r}"
+    merged = _merge_args(*shared.args_before, variant.args, *shared.args_after)
+    init: InitSpec = variant.init if variant.has_init else stage.init
+    axis_tags: dict[str, str] = {}
+    name_parts: list[str] = []
+    for axis, value in values.items():
+        if axis == "init_from":
+            init = value
+            axis_tags["init_from"], part = _init_label(value)
+            name_parts.append(part)
+            continue
+        if axis.startswith("set."):
+            merged["set"][axis[4:]] = value
+            axis_tags[axis[4:]] = _cli(value)
+        else:
+            merged[axis] = value
+            if axis in ("backbone", "seed"):
+                continue
+            axis_tags[axis] = _cli(value)
+        name_parts.append(_cli(value))
+    missing = [k for k in REQUIRED_ARGS if k not in merged]
+    if missing:
+        raise SpecError(
+            f"{where}: a run lacks required argument(s) {missing}; set them in 'args' or 'grid' "
+            f"(every run needs {', '.join(REQUIRED_ARGS)})"
+        )
+    sets = {k: _cli(v) for k, v in merged.pop("set").items()}
+    args = {k: _cli(v) for k, v in merged.items()}
+    tags: dict[str, str] = {}
+    for layer in (*shared.tags_before, variant.tags, *shared.tags_after):
+        tags.update(layer)
+    for key, value in axis_tags.items():
+        tags.setdefault(key, value)
+    tags.setdefault("condition", variant.name or ("scratch" if init is None else "pretrained"))
+    tags.update(
+        experiment=exp.name,
+        stage=stage.name,
+        size=size,
+        backbone=args["backbone"],
+        seed=args["seed"],
+    )
+    parts = [args["backbone"], variant.name or tags["condition"], *name_parts, f"s{args['seed']}"]
+    init_id, kind = _resolve_init(where, init, args, tags, by_stage, exp.stages, stage.name)
+    return RunSpec(
+        experiment=exp.name,
+        stage=stage.name,
+        name=_short_name(parts),
+        program=exp.program,
+        args=args,
+        sets=sets,
+        tags=tags,
+        init_from=init_id,
+        init_kind=kind,
+        resources=Resources(**shared.resources),
+        env=dict(exp.env),
+    )
 
 
 def _resolve_init(
@@ -951,13 +1041,19 @@ def _resolve_init(
     if init.stage not in by_stage:
         known = [s.name for s in stages]
         if init.stage == current or init.stage in known:
-            raise SpecError(f"{where}: init_from stage {init.stage!r} must come before stage {current!r}")
-        raise SpecError(f"{where}: init_from names unknown stage {init.stage!r}; stages are {known}")
+            raise SpecError(
+                f"{where}: init_from stage {init.stage!r} must come before stage {current!r}"
+            )
+        raise SpecError(
+            f"{where}: init_from names unknown stage {init.stage!r}; stages are {known}"
+        )
 
     def own(key: str) -> str:
         value = tags.get(key, args.get(key))
         if value is None:
-            raise SpecError(f"{where}: init_from.match key {key!r} is neither a tag nor an argument of this run")
+            raise SpecError(
+                f"{where}: init_from.match key {key!r} is neither a tag nor an argument of this run"
+            )
         return value
 
     wanted = {k: own(k) for k in init.match}
@@ -967,5 +1063,7 @@ def _resolve_init(
     if not found:
         raise SpecError(f"{where}: init_from matches no run of stage {init.stage!r} with {desc}")
     if len(found) > 1:
-        raise SpecError(f"{where}: init_from matches {len(found)} runs of stage {init.stage!r} with {desc} ({', '.join(r.run_id for r in found)}); add keys to 'match' or 'where'")
+        raise SpecError(
+            f"{where}: init_from matches {len(found)} runs of stage {init.stage!r} with {desc} ({', '.join(r.run_id for r in found)}); add keys to 'match' or 'where'"
+        )
     return found[0].run_id, "run"

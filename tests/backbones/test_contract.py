@@ -12,6 +12,7 @@ import copy
 import dataclasses
 import inspect
 import textwrap
+import warnings
 from typing import Any, ClassVar
 
 import pytest
@@ -201,7 +202,12 @@ def check_ensemble_vmap(backbone: Any, config: Any, role: str) -> None:
     def call(p: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> Any:
         return functional_call(skeleton, (p, b), args)
 
-    stacked = vmap(call)(params, buffers)
+    with warnings.catch_warnings():
+        # PyTorch 2.13 has no vmap rule for fused CPU attention: a (correct) slower fallback.
+        warnings.filterwarnings(
+            "ignore", message="There is a performance drop", category=UserWarning
+        )
+        stacked = vmap(call)(params, buffers)
     stacked = stacked if isinstance(stacked, tuple) else (stacked,)
     for k, module in enumerate(modules):
         for o_vmap, o_ref in zip(stacked, run(module, role, batch), strict=True):

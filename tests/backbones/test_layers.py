@@ -8,6 +8,7 @@ from torch import nn
 
 from morph.backbones.base import check_positive
 from morph.backbones.layers import (
+    gru_step,
     link_position_features,
     make_mlp,
     mask_links,
@@ -54,3 +55,12 @@ def test_check_positive() -> None:
     for bad in (0, -3, 1.0, True, "2"):
         with pytest.raises(ValueError, match="x must be a positive int"):
             check_positive(x=bad)  # type: ignore[arg-type]
+
+
+def test_gru_step_is_nn_gru_cell() -> None:
+    torch.manual_seed(0)
+    cell = nn.GRUCell(5, 7).double()
+    x = torch.randn(4, 5, dtype=torch.float64)
+    h = torch.randn(4, 7, dtype=torch.float64)
+    x_rz, x_n = nn.functional.linear(x, cell.weight_ih, cell.bias_ih).split((14, 7), dim=-1)
+    torch.testing.assert_close(gru_step(cell, x_rz, x_n, h), cell(x, h))

@@ -92,3 +92,27 @@ def test_q_aggregate(q_aggregate: str) -> None:
 def test_config_is_validated(overrides: dict[str, object], message: str) -> None:
     with pytest.raises(ValueError, match=message):
         TransformerConfig(**overrides)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("role", ["actor", "critic"])
+def test_inference_mode_float32_matches_training_mode(role: str) -> None:
+    """Acting uses eval + inference mode, where PyTorch may take its fused encoder fast path."""
+    torch.manual_seed(5)
+    config = TransformerBackbone.presets["default"]
+    builder = (
+        TransformerBackbone.build_actor if role == "actor" else TransformerBackbone.build_critic
+    )
+    module = builder(make_spec(6), config)
+    batch = make_batch([6, 2, 1, 4], 6, seed=6, dtype=torch.float32).with_garbage(seed=7)
+    args: tuple[torch.Tensor, ...] = (batch.tokens, batch.mask, batch.globals_)
+    args += (batch.actions,) if role == "critic" else ()
+    train = module(*args)
+    module.eval()
+    with torch.inference_mode():
+        evaluated = module(*args)
+    if role == "actor":
+        for o_t, o_e in zip(train, evaluated, strict=True):
+            assert torch.isfinite(o_e).all()
+            torch.testing.assert_close(o_e[batch.mask], o_t[batch.mask], rtol=1e-5, atol=1e-5)
+    else:
+        torch.testing.assert_close(evaluated, train, rtol=1e-5, atol=1e-5)

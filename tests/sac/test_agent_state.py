@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 
 import pytest
@@ -99,6 +100,30 @@ def test_load_weights_keeps_the_new_optimisers_and_temperature():
         assert torch.equal(pa, pb)
     assert ft.num_updates == 0 and ft.alpha.values().item() == pytest.approx(0.1)
     assert ft.actor_optimizer.param_groups[0]["lr"] == 1e-5
+
+
+def test_load_weights_across_n_max(backbone_case):
+    backbone, preset = backbone_case
+    small = SACAgent(backbone, SPEC, preset, seed=10)
+    wide_spec = dataclasses.replace(SPEC, n_max=SPEC.n_max + 2)
+    wide = SACAgent(backbone, wide_spec, preset, seed=11)
+    if backbone == "mlp":  # the flat MLP's weights depend on n_max
+        with pytest.raises(ValueError, match="does not fit this agent"):
+            wide.load_weights(small.state_dict())
+        return
+    wide.load_weights(small.state_dict())
+    obs = make_batch(MIXED, seed=12)
+    pad = torch.zeros(len(MIXED), 2, dtype=torch.bool)
+    wide_obs = (
+        torch.cat((obs.tokens, torch.zeros(len(MIXED), 2, obs.tokens.shape[2])), 1),
+        torch.cat((obs.mask, pad), 1),
+        obs.globals,
+    )
+    a_small = small.act(obs.tokens, obs.mask, obs.globals, deterministic=True)
+    a_wide = wide.act(*wide_obs, deterministic=True)
+    torch.testing.assert_close(a_wide[:, : SPEC.n_max], a_small, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="spec"):
+        wide.load_state_dict(small.state_dict())  # an exact resume needs the same spec
 
 
 def test_incompatible_states_are_refused_with_clear_errors():

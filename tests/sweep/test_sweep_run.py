@@ -13,20 +13,22 @@ import pytest
 from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE, DONE_FILE, EVAL_FILE, METRICS_FILE
 from morph.sweep import LocalExecutor, load_sweep, plan, read_index, run_sweep
 from morph.sweep.__main__ import main
-from morph.sweep.jobs import ERROR_FILE
+from morph.sweep.jobs import ERROR_FILE, PREVIOUS_ERROR_FILE
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 
 
-def fake_yaml(tmp_path: Path, name: str = "exp.yaml", fail_seeds: str = "", seeds: str = "[0, 1, 2]") -> Path:
+def fake_yaml(
+    tmp_path: Path, name: str = "exp.yaml", fail_seeds: str = "", seeds: str = "[0, 1, 2]"
+) -> Path:
     """A two-stage sweep (pretrain, then scratch vs fine-tune) run by tests/sweep/fake_train.py."""
     text = f"""
 experiment: exp
 program: fake_train
 env:
   PYTHONPATH: "{HERE}"
-  FAKE_TRAIN_LOG: "{tmp_path / 'invocations.log'}"
+  FAKE_TRAIN_LOG: "{tmp_path / "invocations.log"}"
   FAKE_TRAIN_FAIL_SEEDS: "{fail_seeds}"
 args: {{backbone: gru, total_steps: 300, eval_every: 100}}
 grid: {{seed: {seeds}}}
@@ -70,12 +72,27 @@ def test_sweep_runs_everything_and_writes_run_dirs_and_index(tmp_path: Path) -> 
         for name in (CONFIG_FILE, METRICS_FILE, EVAL_FILE, CHECKPOINT_FILE, DONE_FILE):
             assert (run_dir / name).exists(), (run_id, name)
         config = json.loads((run_dir / CONFIG_FILE).read_text())
-        assert config["tags"]["experiment"] == "exp" and config["tags"]["stage"] in ("pretrain", "finetune")
+        assert config["tags"]["experiment"] == "exp" and config["tags"]["stage"] in (
+            "pretrain",
+            "finetune",
+        )
         if config["tags"]["condition"] == "pretrained":
-            assert config["init_from"].endswith(CHECKPOINT_FILE) and "/exp/pretrain/" in config["init_from"]
+            assert (
+                config["init_from"].endswith(CHECKPOINT_FILE)
+                and "/exp/pretrain/" in config["init_from"]
+            )
     index = pd.read_csv(root / "exp" / "index.csv")
     assert len(index) == 9 and set(index["status"]) == {"done"}
-    assert set(index.columns) >= {"run_id", "stage", "args", "tags", "status", "run_dir", "error", "wall_time_s"}
+    assert set(index.columns) >= {
+        "run_id",
+        "stage",
+        "args",
+        "tags",
+        "status",
+        "run_dir",
+        "error",
+        "wall_time_s",
+    }
     assert (index["wall_time_s"] > 0).all()
     assert {r.run_id for r in read_index(root / "exp" / "index.json")} == set(statuses)
 
@@ -105,7 +122,10 @@ def test_failure_is_isolated_recorded_and_retried(tmp_path: Path) -> None:
     index = {r.run_id: r for r in read_index(root / "exp")}
     failed = index[next(r for r in by_status["failed"] if "/pretrain/" in r)]
     assert failed.exit_code == 3
-    assert failed.error.startswith("exit code 3") and "fake failure on purpose (seed 1)" in failed.error
+    assert (
+        failed.error.startswith("exit code 3")
+        and "fake failure on purpose (seed 1)" in failed.error
+    )
     assert "fake failure on purpose" in (Path(failed.run_dir) / ERROR_FILE).read_text()
     csv_index = pd.read_csv(root / "exp" / "index.csv")
     assert (csv_index["status"] == "failed").sum() == 2
@@ -122,6 +142,10 @@ def test_failure_is_isolated_recorded_and_retried(tmp_path: Path) -> None:
     rerun = invocations(tmp_path)[n:]
     assert len(rerun) == 3 and all("-s1-" in line for line in rerun)
     assert not (Path(failed.run_dir) / ERROR_FILE).exists()
+    # the failed attempt's config.json was cleared (the program refuses a used directory), its
+    # error kept aside
+    assert "fake failure" in (Path(failed.run_dir) / PREVIOUS_ERROR_FILE).read_text()
+    assert all(r.status == "done" and not r.error for r in read_index(root / "exp"))
 
 
 def test_interrupted_run_resumes_from_its_checkpoint(tmp_path: Path) -> None:
@@ -145,7 +169,9 @@ def test_cli_dry_run_then_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     root = tmp_path / "runs"
     assert main([str(yaml_path), "--root", str(root), "--dry-run"]) == 0
     out = capsys.readouterr().out
-    assert "3 runs (exp, size full): 3 to run" in out and "python -m fake_train --backbone gru" in out
+    assert (
+        "3 runs (exp, size full): 3 to run" in out and "python -m fake_train --backbone gru" in out
+    )
     assert not root.exists()
     assert main([str(yaml_path), "--root", str(root), "--workers", "2", "--no-progress"]) == 0
     assert "done 3" in capsys.readouterr().out
@@ -156,7 +182,15 @@ def test_cli_dry_run_then_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 def test_cli_exit_status_reports_failures(tmp_path: Path) -> None:
     yaml_path = fake_yaml(tmp_path, seeds="[0, 1]", fail_seeds="1")
     proc = subprocess.run(
-        [sys.executable, "-m", "morph.sweep", str(yaml_path), "--root", str(tmp_path / "runs"), "--no-progress"],
+        [
+            sys.executable,
+            "-m",
+            "morph.sweep",
+            str(yaml_path),
+            "--root",
+            str(tmp_path / "runs"),
+            "--no-progress",
+        ],
         capture_output=True,
         text=True,
         cwd=REPO,
@@ -184,9 +218,11 @@ experiment: tiny
 args:
   backbone: gru
   preset: tiny
-  total_steps: 300
-  eval_every: 150
+  total_steps: 200
+  eval_every: 100
   eval_episodes: 2
+  final_eval_episodes: 2
+  no_progress: true
   set: {sac.learning_starts: 100}
 grid: {seed: [0]}
 stages:

@@ -50,7 +50,9 @@ def test_grid_counts_and_tags(tmp_path: Path) -> None:
     assert len(sweep.runs) == 2 * 3 * (2 + 3)
     stages = [r.stage for r in sweep.runs]
     assert stages.index("finetune") == 12  # every pretrain run comes first
-    run = next(r for r in sweep.runs if r.tags["condition"] == "pretrained-4" and r.args["seed"] == "2")
+    run = next(
+        r for r in sweep.runs if r.tags["condition"] == "pretrained-4" and r.args["seed"] == "2"
+    )
     assert run.tags == {
         "experiment": "exp",
         "stage": "finetune",
@@ -148,11 +150,15 @@ def test_hash_input_is_the_documented_json() -> None:
         "tags": {"experiment": "e", "stage": "s"},
         "init_from": {"run": "e/p/gru-s0-12345678"},
     }
-    digest = hashlib.sha256(json.dumps(expected, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    digest = hashlib.sha256(
+        json.dumps(expected, sort_keys=True, separators=(",", ":")).encode()
+    ).hexdigest()
     assert run.hash == digest
     assert run.run_id == f"e/s/gru-s0-{digest[:8]}"
-    # env is not part of the identity
+    # env and the display-only --no-progress are not part of the identity
     assert RunSpec(**{**run.__dict__, "env": {}}).hash == digest
+    quiet = RunSpec(**{**run.__dict__, "args": {**run.args, "no_progress": "true"}})
+    assert quiet.hash == digest and "--no-progress" in quiet.command_args(Path("/r"))
 
 
 def test_extends_merges_stages_by_name(tmp_path: Path) -> None:
@@ -173,7 +179,11 @@ def test_extends_merges_stages_by_name(tmp_path: Path) -> None:
     )
     sweep = load_sweep(child)
     assert {r.experiment for r in sweep.runs} == {"child"}
-    assert [s for s in dict.fromkeys(r.stage for r in sweep.runs)] == ["pretrain", "finetune", "extra"]
+    assert [s for s in dict.fromkeys(r.stage for r in sweep.runs)] == [
+        "pretrain",
+        "finetune",
+        "extra",
+    ]
     fine = [r for r in sweep.runs if r.stage == "finetune"]
     assert len(fine) == 3 * 3 and all(r.args["finetune"] == "frozen-trunk" for r in fine)
     assert all(r.args["envs"] == "env4" and r.tags["target"] == "env4" for r in fine)
@@ -210,15 +220,40 @@ def test_include_expands_each_experiment_under_its_name(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "match"),
     [
-        ("experiment: e\nstages: [{name: s, args: {envs: env1, seed: 0, backbone: gru}}]\nbogus: 1\n", r"unknown key\(s\) \['bogus'\].*expected keys"),
+        (
+            "experiment: e\nstages: [{name: s, args: {envs: env1, seed: 0, backbone: gru}}]\nbogus: 1\n",
+            r"unknown key\(s\) \['bogus'\].*expected keys",
+        ),
         ("stages: [{name: s}]\n", "missing required key 'experiment'"),
-        ("experiment: e\nstages: [{name: s, args: {envs: env1, seed: 0}}]\n", r"lacks required argument\(s\) \['backbone'\]"),
-        ("experiment: e\nstages: [{name: s, args: {envs: env1, seed: 0, backbone: gru, lr: 1}}]\n", "unknown training argument 'lr'.*'set'"),
-        ("experiment: e\nstages: [{name: s, args: {run_dir: x}}]\n", "'run_dir' may not be set here"),
-        ("experiment: e\ngrid: {seed: 3}\nstages: [{name: s}]\n", "grid axis must be a non-empty list"),
+        (
+            "experiment: e\nstages: [{name: s, args: {envs: env1, seed: 0}}]\n",
+            r"lacks required argument\(s\) \['backbone'\]",
+        ),
+        (
+            "experiment: e\nstages: [{name: s, args: {envs: env1, seed: 0, backbone: gru, lr: 1}}]\n",
+            "unknown training argument 'lr'.*'set'",
+        ),
+        (
+            "experiment: e\nstages: [{name: s, args: {run_dir: x}}]\n",
+            "'run_dir' may not be set here",
+        ),
+        (
+            "experiment: e\nstages: [{name: s, args: {no_progress: 1}}]\n",
+            "a switch takes true or false",
+        ),
+        (
+            "experiment: e\ngrid: {seed: 3}\nstages: [{name: s}]\n",
+            "grid axis must be a non-empty list",
+        ),
         ("experiment: e\ntags: {seed: 1}\nstages: [{name: s}]\n", "tag 'seed' is set by the sweep"),
-        ("experiment: e\nresources: {cpus: 0}\nstages: [{name: s}]\n", r"cpus: CPUs per run \(> 0\); got 0"),
-        ("experiment: e\nstages: [{name: s, variants: [{name: a, init_from: {stage: s}}]}]\n", "must come before stage 's'"),
+        (
+            "experiment: e\nresources: {cpus: 0}\nstages: [{name: s}]\n",
+            r"cpus: CPUs per run \(> 0\); got 0",
+        ),
+        (
+            "experiment: e\nstages: [{name: s, variants: [{name: a, init_from: {stage: s}}]}]\n",
+            "must come before stage 's'",
+        ),
         ("experiment: e\nstages: [{name: s, init_from: {stage: nope}}]\n", "unknown stage 'nope'"),
         ("experiment: e\nstages: [{name: s}, {name: s}]\n", "duplicate stage name 's'"),
         ("experiment: e\nstages: []\n", "non-empty list of stages"),
@@ -232,16 +267,23 @@ def test_invalid_yaml_is_explained(tmp_path: Path, text: str, match: str) -> Non
 
 
 def test_ambiguous_or_missing_dependency_is_explained(tmp_path: Path) -> None:
-    ambiguous = BASE.replace("match: [backbone, seed], where: {condition: train-4}", "match: [backbone]")
+    ambiguous = BASE.replace(
+        "match: [backbone, seed], where: {condition: train-4}", "match: [backbone]"
+    )
     with pytest.raises(SpecError, match=r"matches 6 runs of stage 'pretrain'.*add keys"):
         load_sweep(write(tmp_path, "a.yaml", ambiguous))
     missing = BASE.replace("where: {condition: train-4}", "where: {condition: train-9}")
-    with pytest.raises(SpecError, match="matches no run of stage 'pretrain' with backbone=gru, seed=0, condition=train-9"):
+    with pytest.raises(
+        SpecError,
+        match="matches no run of stage 'pretrain' with backbone=gru, seed=0, condition=train-9",
+    ):
         load_sweep(write(tmp_path, "m.yaml", missing))
 
 
 def test_variant_may_not_set_a_grid_axis(tmp_path: Path) -> None:
-    text = BASE.replace("{name: train-4, args: {envs: [env1]}}", "{name: train-4, args: {envs: [env1], seed: 5}}")
+    text = BASE.replace(
+        "{name: train-4, args: {envs: [env1]}}", "{name: train-4, args: {envs: [env1], seed: 5}}"
+    )
     with pytest.raises(SpecError, match=r"sets \['seed'\], which are grid axes"):
         load_sweep(write(tmp_path, "v.yaml", text))
 
@@ -256,7 +298,12 @@ def test_set_and_init_from_grid_axes(tmp_path: Path) -> None:
     """
     sweep = load_sweep(write(tmp_path, "g.yaml", text))
     assert len(sweep.runs) == 4
-    assert {(r.sets["sac.batch_size"], r.init_kind) for r in sweep.runs} == {("64", None), ("128", None), ("64", "path"), ("128", "path")}
+    assert {(r.sets["sac.batch_size"], r.init_kind) for r in sweep.runs} == {
+        ("64", None),
+        ("128", None),
+        ("64", "path"),
+        ("128", "path"),
+    }
     assert {r.tags["sac.batch_size"] for r in sweep.runs} == {"64", "128"}
     given = [r for r in sweep.runs if r.init_kind == "path"]
     assert all(r.init_from == str(ckpt) and r.tags["condition"] == "pretrained" for r in given)
@@ -277,7 +324,10 @@ def test_baselines_expand_at_both_sizes(name: str) -> None:
     full = load_sweep(BASELINES / name, size="full")
     assert (len(smoke.runs), len(full.runs)) == EXPECTED_COUNTS[name]
     assert all(r.args["preset"] == "tiny" and int(r.args["total_steps"]) <= 500 for r in smoke.runs)
-    assert all(r.args["eval_episodes"] == "200" and r.args["preset"] == "paper" for r in full.runs)
+    preset = "default" if name == "e_backbones.yaml" else "paper"  # only gru has a paper preset
+    assert all(r.args["final_eval_episodes"] == "200" for r in full.runs)
+    assert {r.args["preset"] for r in full.runs} == {preset}
+    assert all("--no-progress" in r.command_args(Path("/r")) for r in full.runs)
     for run in full.runs:
         assert {"experiment", "stage", "condition", "seed", "backbone", "size"} <= set(run.tags)
 
@@ -299,5 +349,7 @@ def test_baseline_protocols() -> None:
     assert all(r.args["eval_envs"] == ",".join(f"env{i}" for i in range(1, 10)) for r in d.runs)
     e = load_sweep(BASELINES / "e_backbones.yaml", size="smoke")
     assert {r.args["backbone"] for r in e.runs} == {"gru", "mlp", "gnn", "transformer"}
-    gru_a = {r.run_id for r in load_sweep(BASELINES / "a_transfer_2+4_to_3.yaml", size="smoke").runs}
+    gru_a = {
+        r.run_id for r in load_sweep(BASELINES / "a_transfer_2+4_to_3.yaml", size="smoke").runs
+    }
     assert gru_a <= {r.run_id for r in e.runs}

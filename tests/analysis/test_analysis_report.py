@@ -1,0 +1,208 @@
+"""``python -m analysis.report`` on synthetic run directories: files, numbers, provenance, gaps."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis.report import main
+from morph.run_dir import METRICS_FILE
+
+STEPS = list(range(100, 1001, 100))
+DR_ENVS = ("env1", "env4", "env7")
+
+
+@pytest.fixture()
+def runs_root(tmp_path: Path, make_run, crossing_curve) -> Path:
+    root = tmp_path / "runs"
+    a = "a_transfer_2+4_to_3"
+    d = "d_domain_randomisation"
+    for b_i, backbone in enumerate(("gru", "mlp")):
+        for seed in range(3):
+            make_run(
+                root,
+                experiment=a,
+                stage="pretrain",
+                condition="train-2+4",
+                backbone=backbone,
+                seed=seed,
+                evals={"1-1": 0.9, "env1": 0.9, "env4": 0.4 + 0.01 * seed},
+            )
+            for cond, first in (("scratch", 800), ("pretrained-2+4", 300)):
+                make_run(
+                    root,
+                    experiment=a,
+                    stage="finetune",
+                    condition=cond,
+                    backbone=backbone,
+                    seed=seed,
+                    curve=crossing_curve(first + 100 * seed, STEPS),
+                    target="env4",
+                    evals={"env4": 0.9},
+                )
+            for c_i, cond in enumerate(("env1", "env4", "dr")):
+                evals = {
+                    m: 0.1 * (c_i + 1) + 0.05 * e_i + 0.01 * seed + 0.2 * b_i
+                    for e_i, m in enumerate(DR_ENVS)
+                }
+                make_run(
+                    root,
+                    experiment=d,
+                    stage="train",
+                    condition=cond,
+                    backbone=backbone,
+                    seed=seed,
+                    evals=evals,
+                )
+    make_run(
+        root,
+        experiment=d,
+        stage="train",
+        condition="dr",
+        backbone="gru",
+        seed=9,
+        evals={"env1": 0.0},
+        finished=False,
+    )
+    return root
+
+
+def test_report_writes_figures_tables_and_provenance(runs_root: Path, tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    argv = [str(runs_root), "--out", str(out), "--reps", "20", "--bootstrap-seed", "1"]
+    assert main(argv) == 0
+    for stem in (
+        "transfer_curves_a_transfer_2+4_to_3",
+        "sample_complexity_a_transfer_2+4_to_3",
+        "sample_complexity_ratio_a_transfer_2+4_to_3",
+        "success_heatmap_d_domain_randomisation_train",
+        "mean_success_d_domain_randomisation_train",
+        "success_heatmap_a_transfer_2+4_to_3_pretrain",
+        "backbones_aggregates",
+        "backbones_improvement_probability",
+        "backbones_performance_profile",
+    ):
+        for ext in ("png", "pdf"):
+            path = out / f"{stem}.{ext}"
+            assert path.exists() and path.stat().st_size > 1000, path
+        assert (out / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert (out / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-"
+    command = "python -m analysis.report " + " ".join(argv)
+    for md in out.glob("*.md"):
+        assert command in md.read_text(), md.name
+    provenance = (out / "PROVENANCE.md").read_text()
+    assert (
+        "d_domain_randomisation/train/gru-dr-s0" in provenance and "20 replications" in provenance
+    )
+    assert "gru-dr-s9" not in provenance  # unfinished: left out
+    assert "left out 1 unfinished run" in (out / "report.md").read_text()
+
+    # Numbers in the tables are the ones written, aggregated by hand.
+    sc = pd.read_csv(out / "sample_complexity.csv").set_index(["backbone", "condition"])
+    assert sc.loc[("gru", "scratch"), "median"] == 900.0  # first >= 0.9 at 800, 900, 1000
+    assert sc.loc[("gru", "pretrained-2+4"), ["median", "q25", "q75"]].tolist() == [
+        400.0,
+        350.0,
+        450.0,
+    ]
+    assert sc.loc[("gru", "pretrained-2+4"), "ratio_to_scratch"] == pytest.approx(400 / 900)
+    comparison = pd.read_csv(out / "paper_comparison.csv")
+    row = comparison[
+        (comparison["model"] == "Rec-SAC-DR")
+        & (comparison["eval_env"] == "env7")
+        & (comparison["backbone"] == "mlp")
+    ].iloc[0]
+    assert row["paper"] == 85.0
+    assert row["ours"] == pytest.approx(
+        100 * np.mean([0.3 + 0.1 + 0.01 * s + 0.2 for s in range(3)])
+    )
+    zero_shot = comparison[
+        (comparison["condition"] == "train-2+4")
+        & (comparison["eval_env"] == "env4")
+        & (comparison["backbone"] == "gru")
+    ].iloc[0]
+    assert (zero_shot["paper"], zero_shot["ours"]) == (41.0, pytest.approx(41.0))
+    not_run = comparison[comparison["experiment"] == "c_sample_complexity"]
+    assert not not_run.empty and not_run["ours"].isna().all()  # experiment not run: kept, empty
+    dr_table = pd.read_csv(out / "success_table_d_domain_randomisation_train_gru.csv").set_index(
+        "condition"
+    )
+    assert dr_table.loc["env4", "env7"] == pytest.approx(
+        100 * np.mean([0.2 + 0.1 + 0.01 * s for s in range(3)])
+    )
+    assert list(dr_table.columns) == list(DR_ENVS)
+
+    agg = pd.read_csv(out / "backbones_aggregates.csv").set_index(["backbone", "aggregate"])
+    assert set(agg.index.get_level_values(0)) == {"gru", "mlp"}
+    iqm = agg.loc[("mlp", "IQM")]
+    assert iqm["ci_low"] <= iqm["estimate"] <= iqm["ci_high"] and iqm["n_runs"] == 3
+    poi = pd.read_csv(out / "backbones_improvement_probability.csv").iloc[0]
+    # 14 tasks: on the 5 of a_* both backbones score the same (P = 0.5 each), on the 9 DR cells
+    # mlp is 0.2 above gru for every seed (P = 0): P(gru > mlp) = 5 * 0.5 / 14
+    assert (poi["x"], poi["y"]) == ("gru", "mlp")
+    assert poi["probability"] == pytest.approx(2.5 / 14)
+    assert poi["ci_low"] <= poi["probability"] <= poi["ci_high"]
+
+
+def test_missing_pieces_are_noted_not_fatal(tmp_path: Path, make_run) -> None:
+    root = tmp_path / "runs"
+    make_run(
+        root,
+        experiment="d_domain_randomisation",
+        stage="train",
+        condition="dr",
+        backbone="gru",
+        seed=0,
+        evals={"env1": 0.5, "env2": 0.7},
+    )
+    broken = make_run(
+        root,
+        experiment="d_domain_randomisation",
+        stage="train",
+        condition="env1",
+        backbone="gru",
+        seed=0,
+        evals={"env1": 0.9, "env2": 0.1},
+    )
+    (broken / METRICS_FILE).write_text("garbage\n\x00\x01")
+    out = tmp_path / "report"
+    assert main([str(root), "--out", str(out), "--reps", "10"]) == 0
+    report = (out / "report.md").read_text()
+    assert "transfer curves and sample complexity: no run has a 'target' tag" in report
+    assert "probability of improvement: needs two or more backbones; skipped" in report
+    assert "lacks columns" in report
+    assert (out / "success_heatmap_d_domain_randomisation_train.png").exists()
+    assert not list(out.glob("transfer_curves_*.png"))
+
+
+def test_empty_root_and_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "empty").mkdir()
+    assert main([str(tmp_path / "empty"), "--out", str(tmp_path / "r"), "--reps", "5"]) == 0
+    assert "no finished runs under" in (tmp_path / "r" / "report.md").read_text()
+    assert main([str(tmp_path / "nope"), "--out", str(tmp_path / "r")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main([str(tmp_path / "empty"), "--out", str(tmp_path / "r"), "--where", "size"]) == 2
+    assert "--where expects KEY=VALUE" in capsys.readouterr().err
+
+
+def test_model_labels_become_safe_file_names(tmp_path: Path, make_run) -> None:
+    root = tmp_path / "runs"
+    for seed in range(2):
+        make_run(
+            root,
+            experiment="d",
+            stage="train",
+            condition="dr",
+            backbone="gru",
+            seed=seed,
+            preset="paper",
+            evals={"env1": 0.5, "env2": 0.7},
+        )
+    out = tmp_path / "report"
+    assert main([str(root), "--out", str(out), "--reps", "10"]) == 0
+    table = pd.read_csv(out / "success_table_d_train_gru-paper.csv")
+    assert table.columns.tolist() == ["condition", "env1", "env2"]
+    assert (out / "success_heatmap_d_train.png").stat().st_size > 1000

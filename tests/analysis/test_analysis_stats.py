@@ -1,0 +1,235 @@
+"""Statistics against values computed by hand (and by scipy)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.stats
+
+from analysis import aggregate, stats
+from analysis.load import load_runs
+
+STEPS = list(range(50, 1001, 50))
+
+
+def test_steps_to_threshold_and_censoring() -> None:
+    assert stats.steps_to_threshold([10, 20, 30], [0.5, 0.9, 0.95], 0.9, 99) == (20.0, True)
+    assert stats.steps_to_threshold([10, 20, 30], [0.5, 0.89, 0.7], 0.9, 99) == (99.0, False)
+
+
+@pytest.fixture()
+def transfer_root(tmp_path: Path, make_run, crossing_curve) -> Path:
+    # scratch reaches 90 % at 100, 200, 300, 400; pretrained at 50, 100, 150 and never (censored)
+    for seed, first in enumerate([100, 200, 300, 400]):
+        make_run(
+            tmp_path,
+            experiment="x",
+            stage="ft",
+            condition="scratch",
+            backbone="gru",
+            seed=seed,
+            curve=crossing_curve(first, STEPS),
+            target="env4",
+            evals={"env4": 0.9},
+        )
+    for seed, first in enumerate([50, 100, 150, 10_000]):
+        make_run(
+            tmp_path,
+            experiment="x",
+            stage="ft",
+            condition="pretrained-4",
+            backbone="gru",
+            seed=seed,
+            curve=crossing_curve(first, STEPS),
+            target="env4",
+            evals={"env4": 0.8 + 0.05 * seed},
+            total_steps=1000,
+        )
+    return tmp_path
+
+
+def test_sample_complexity_median_iqr_and_ratio_by_hand(transfer_root: Path) -> None:
+    table = load_runs(transfer_root)
+    curves = stats.align_curves(stats.target_curves(table))
+    per_run = stats.sample_complexity(curves, table, 0.9)
+    scratch = per_run[per_run["condition"] == "scratch"].sort_values("seed")
+    assert scratch["steps"].tolist() == [100.0, 200.0, 300.0, 400.0]
+    pre = per_run[per_run["condition"] == "pretrained-4"].sort_values("seed")
+    assert pre["steps"].tolist() == [
+        50.0,
+        100.0,
+        150.0,
+        1000.0,
+    ]  # the last one censored at its length
+    assert pre["reached"].tolist() == [True, True, True, False]
+    summary = stats.summarise_sample_complexity(per_run).set_index("condition")
+    # linear-interpolated percentiles of [100, 200, 300, 400]: 175, 250, 325
+    assert summary.loc["scratch", ["median", "q25", "q75"]].tolist() == [250.0, 175.0, 325.0]
+    # [50, 100, 150, 1000]: median 125, q25 = 50 + 0.75 * 50 = 87.5, q75 = 150 + 0.25 * 850 = 362.5
+    assert summary.loc["pretrained-4", ["median", "q25", "q75"]].tolist() == [125.0, 87.5, 362.5]
+    assert summary.loc["pretrained-4", "n_reached"] == 3 and summary.loc["pretrained-4", "n"] == 4
+    assert summary.loc["pretrained-4", "ratio_to_scratch"] == pytest.approx(0.5)
+    assert summary.loc["pretrained-4", "improvement_pct"] == pytest.approx(50.0)
+    assert summary.loc["pretrained-4", "reduction_factor"] == pytest.approx(2.0)
+    assert not summary["median_censored"].any()
+
+
+def test_censored_median_gives_no_ratio(tmp_path: Path, make_run, crossing_curve) -> None:
+    for seed, first in enumerate([100, 200]):
+        make_run(
+            tmp_path,
+            experiment="x",
+            stage="ft",
+            condition="scratch",
+            backbone="gru",
+            seed=seed,
+            curve=crossing_curve(first, STEPS),
+            target="env4",
+        )
+    for seed, first in enumerate([50, 10_000]):  # one of two never gets there
+        make_run(
+            tmp_path,
+            experiment="x",
+            stage="ft",
+            condition="pretrained",
+            backbone="gru",
+            seed=seed,
+            curve=crossing_curve(first, STEPS),
+            target="env4",
+        )
+    table = load_runs(tmp_path)
+    summary = stats.summarise_sample_complexity(
+        stats.sample_complexity(stats.target_curves(table), table)
+    ).set_index("condition")
+    assert summary.loc["pretrained", "median"] == pytest.approx((50 + 1000) / 2)  # a lower bound
+    assert bool(summary.loc["pretrained", "median_censored"]) and not bool(
+        summary.loc["scratch", "median_censored"]
+    )
+    assert np.isnan(summary.loc["pretrained", "ratio_to_scratch"])
+    assert summary.loc["scratch", "ratio_to_scratch"] == 1.0
+
+
+def test_curve_quantiles_by_hand(transfer_root: Path) -> None:
+    table = load_runs(transfer_root)
+    q = stats.quantile_curves(stats.align_curves(stats.target_curves(table)))
+    row = q[(q["condition"] == "scratch") & (q["step"] == 200)].iloc[0]
+    # at step 200 the four scratch seeds read 0.95, 0.95, 0.5*200/300, 0.5*200/400
+    values = np.array([0.95, 0.95, 1 / 3, 0.25])
+    assert row["n"] == 4
+    assert row["median"] == pytest.approx(np.median(values))
+    assert (row["q25"], row["q75"]) == pytest.approx(tuple(np.percentile(values, [25, 75])))
+
+
+def test_align_curves_interpolates_inside_each_run(tmp_path: Path, make_run) -> None:
+    make_run(
+        tmp_path,
+        experiment="x",
+        stage="ft",
+        condition="scratch",
+        backbone="gru",
+        seed=0,
+        curve=[(100, 0.0), (300, 1.0)],
+        target="env4",
+    )
+    make_run(
+        tmp_path,
+        experiment="x",
+        stage="ft",
+        condition="scratch",
+        backbone="gru",
+        seed=1,
+        curve=[(100, 0.2), (200, 0.4), (400, 0.8)],
+        target="env4",
+    )
+    aligned = stats.align_curves(stats.target_curves(load_runs(tmp_path)))
+    s0 = aligned[aligned["seed"] == 0].set_index("step")["value"]
+    assert s0.to_dict() == {100: 0.0, 200: 0.5, 300: 1.0}  # no value at 400: never extrapolated
+    s1 = aligned[aligned["seed"] == 1].set_index("step")["value"]
+    assert s1.to_dict() == pytest.approx({100: 0.2, 200: 0.4, 300: 0.6, 400: 0.8})
+
+
+def test_final_success_mean_and_quartiles(transfer_root: Path) -> None:
+    final = stats.final_success(load_runs(transfer_root)).set_index("condition")
+    assert final.loc["pretrained-4", "mean_pct"] == pytest.approx(
+        100 * np.mean([0.8, 0.85, 0.9, 0.95])
+    )
+    assert final.loc["pretrained-4", "q25_pct"] == pytest.approx(
+        100 * np.percentile([0.8, 0.85, 0.9, 0.95], 25)
+    )
+    assert final.loc["scratch", "n"] == 4
+
+
+def test_iqm_equals_trimmed_mean_and_is_reproducible() -> None:
+    scores = np.arange(1.0, 9.0).reshape(4, 2) / 10.0  # [runs, tasks]
+    point, _, _ = aggregate.aggregate_intervals({"a": scores}, reps=50, seed=3)
+    iqm = point[point["aggregate"] == "IQM"]["estimate"].item()
+    assert iqm == pytest.approx(scipy.stats.trim_mean(scores.ravel(), 0.25))
+    assert iqm == pytest.approx(np.mean([0.3, 0.4, 0.5, 0.6]))  # the middle half of 0.1..0.8
+    mean = point[point["aggregate"] == "Mean"]["estimate"].item()
+    assert mean == pytest.approx(0.45)
+    state = np.random.get_state()[1].copy()
+    again, _, _ = aggregate.aggregate_intervals({"a": scores}, reps=50, seed=3)
+    other, _, _ = aggregate.aggregate_intervals({"a": scores}, reps=50, seed=4)
+    assert np.array_equal(np.random.get_state()[1], state)  # the global generator is restored
+    assert again[["ci_low", "ci_high"]].equals(point[["ci_low", "ci_high"]])
+    assert not other[["ci_low", "ci_high"]].equals(point[["ci_low", "ci_high"]])
+    row = point[point["aggregate"] == "IQM"].iloc[0]
+    assert row["ci_low"] <= iqm <= row["ci_high"]
+
+
+def test_probability_of_improvement_by_hand() -> None:
+    x = np.array([[0.9, 0.8], [0.95, 0.85], [0.99, 0.9]])  # [runs, tasks]
+    y = x - 0.5
+    table, probs, cis = aggregate.improvement_probabilities(
+        {"better": x, "worse": y}, reps=20, seed=0
+    )
+    assert probs == {"better,worse": 1.0}
+    assert table.iloc[0][["x", "y"]].tolist() == ["better", "worse"]
+    # one task, no ties: a beats b in 3 of the 4 (a, b) pairs, so P = 0.75 (Mann-Whitney U / (n*m))
+    _, p2, _ = aggregate.improvement_probabilities(
+        {"a": np.array([[1.0], [3.0]]), "b": np.array([[2.0], [0.0]])}, reps=10, seed=0
+    )
+    assert p2["a,b"] == pytest.approx(0.75)
+
+
+def test_score_matrices_use_shared_tasks_and_seeds(tmp_path: Path, make_run) -> None:
+    for b in ("gru", "mlp"):
+        for seed in range(3):
+            evals = {"env1": 0.1 * seed, "env2": 0.5}
+            if b == "gru":
+                evals["env9"] = 1.0  # only gru has env9: left out
+            make_run(
+                tmp_path,
+                experiment="d",
+                stage="train",
+                condition="dr",
+                backbone=b,
+                seed=seed,
+                evals=evals,
+            )
+    s = aggregate.score_matrices(load_runs(tmp_path))
+    assert s.tasks == (("d", "train", "dr", "env1"), ("d", "train", "dr", "env2"))
+    assert s.scores["gru"].shape == (3, 2)
+    assert np.allclose(s.scores["mlp"][:, 0], [0.0, 0.1, 0.2])
+    assert any("not shared" in n for n in s.notes)
+
+
+def test_presets_are_different_models(tmp_path: Path, make_run) -> None:
+    for preset in ("paper", "default", None):
+        make_run(
+            tmp_path,
+            experiment="a",
+            stage="pretrain",
+            condition="train-4",
+            backbone="gru",
+            seed=0,
+            preset=preset,
+            evals={"env4": 0.5 if preset == "paper" else 0.1},
+        )
+    table = load_runs(tmp_path)
+    assert sorted(table.runs["backbone"]) == ["gru", "gru", "gru[paper]"]
+    final = stats.final_success(table).set_index("backbone")
+    assert final.loc["gru[paper]", "mean_pct"] == pytest.approx(50.0)
+    assert final.loc["gru", "n"] == 2 and final.loc["gru", "mean_pct"] == pytest.approx(10.0)
