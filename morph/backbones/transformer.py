@@ -120,7 +120,7 @@ class LinkEncoder(nn.Module):
                 )
             index = (mask.cumsum(dim=1) - 1).clamp(min=0)  # [B, N] 0-based real-link index
             h = self.proj(x) + self.index_embedding(index)  # [B, N, D]
-        return self.encoder(h, src_key_padding_mask=None)  # [B, N, D]
+        return self.encoder(h, src_key_padding_mask=~mask)  # [B, N, D]
 
 
 class TransformerActor(nn.Module):

@@ -69,6 +69,21 @@ def test_messages_depend_on_direction() -> None:
     assert not torch.allclose(out, swapped)
 
 
+def test_message_uses_the_mlp_of_its_direction() -> None:
+    torch.manual_seed(6)
+    conv = ChainConv(3).double()
+    x_i = torch.randn(4, 3, dtype=torch.float64)  # targets
+    x_j = torch.randn(4, 3, dtype=torch.float64)  # sources
+    edge_dir = torch.tensor([0, 1, 1, 0])
+    pair = torch.cat((x_j, x_i), dim=-1)
+    got = conv.message(x_i, x_j, edge_dir)  # [E, 6]
+    for e, direction in enumerate(edge_dir.tolist()):
+        mlp = conv.from_parent if direction == 0 else conv.from_child
+        used, unused = (got[e, :3], got[e, 3:]) if direction == 0 else (got[e, 3:], got[e, :3])
+        torch.testing.assert_close(used, mlp(pair[e]))
+        assert torch.equal(unused, torch.zeros(3, dtype=torch.float64))
+
+
 @pytest.mark.parametrize("q_aggregate", ["mean", "sum"])
 def test_q_aggregate(q_aggregate: str) -> None:
     config = dataclasses.replace(GNNBackbone.presets["tiny"], q_aggregate=q_aggregate)
