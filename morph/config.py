@@ -35,6 +35,7 @@ class TrainConfig:
         total_steps: environment steps summed over all arms.
         seed: seed of everything (envs, networks, buffer sampling, exploration).
         num_envs: arms stepped together (K); 0 means two per training morphology.
+        log_every: env steps between two rows of training metrics (losses, alpha, returns).
         eval_every: env steps between periodic evaluations (0: only at the end).
         eval_episodes: episodes per morphology in periodic evaluations.
         final_eval_episodes: episodes per morphology in the final evaluation.
@@ -56,6 +57,7 @@ class TrainConfig:
     total_steps: int = 100_000
     seed: int = 0
     num_envs: int = 0
+    log_every: int = 1_000
     eval_every: int = 10_000
     eval_episodes: int = 50
     final_eval_episodes: int = 200
@@ -72,6 +74,8 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.total_steps <= 0:
             raise ValueError(f"total_steps must be positive; got {self.total_steps}")
+        if self.log_every <= 0:
+            raise ValueError(f"log_every must be positive; got {self.log_every}")
         if self.num_envs < 0:
             raise ValueError(f"num_envs must be >= 0; got {self.num_envs}")
         if self.finetune not in FINETUNE_MODES:

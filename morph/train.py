@@ -54,7 +54,6 @@ from morph.run_dir import (
 )
 from morph.sac import SACAgent, SACConfig, updates_due
 
-LOG_EVERY_UPDATES_MIN = 1_000  # arm-steps between two rows of training metrics
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<backbone>-s<seed>-<time>")
     p.add_argument("--num-envs", type=int, default=d.num_envs, help="arms stepped together (0: 2 per training morphology)")
     p.add_argument("--updates-per-step", type=float, default=None, help="gradient updates per arm-step (sac.updates_per_step)")
+    p.add_argument("--log-every", type=int, default=d.log_every, help="env steps between rows of training metrics")
     p.add_argument("--eval-every", type=int, default=d.eval_every)
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     p.add_argument("--final-eval-episodes", type=int, default=d.final_eval_episodes)
@@ -119,6 +119,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         total_steps=args.total_steps,
         seed=args.seed,
         num_envs=args.num_envs,
+        log_every=args.log_every,
         eval_every=args.eval_every,
         eval_episodes=args.eval_episodes,
         final_eval_episodes=args.final_eval_episodes,
@@ -185,6 +186,8 @@ class Trainer:
         self.step = 0
         self.wall_time = 0.0
         self.obs: VecObs | None = None
+        self.ep_stats: dict[str, list[tuple[float, bool]]] = defaultdict(list)
+        """(return, success) of the episodes that ended since the last metrics row."""
 
     # ------------------------------------------------------------------ setup
 
@@ -229,6 +232,7 @@ class Trainer:
             "rng": capture_rng_state(self.np_rng),
             "step": self.step,
             "wall_time": self.wall_time,
+            "episodes_since_log": {k: [list(e) for e in v] for k, v in self.ep_stats.items()},
         }
         save_checkpoint(self.run_dir / CHECKPOINT_FILE, payload)
 
@@ -242,6 +246,9 @@ class Trainer:
         restore_rng_state(ckpt["rng"], self.np_rng)
         self.step = int(ckpt["step"])
         self.wall_time = float(ckpt["wall_time"])
+        self.ep_stats = defaultdict(list)
+        for label, eps in ckpt["episodes_since_log"].items():
+            self.ep_stats[label] = [(float(r), bool(s)) for r, s in eps]
 
     # -------------------------------------------------------------------- loop
 
@@ -279,11 +286,10 @@ class Trainer:
         )
         writer = MetricsWriter(metrics_path)
         k = self.layout.num_envs
-        log_every = max(LOG_EVERY_UPDATES_MIN, k)
-        next_log = (self.step // log_every + 1) * log_every
+        next_log = _next_multiple(self.step, cfg.log_every)
         next_eval = _next_multiple(self.step, cfg.eval_every)
         next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
-        ep_stats: dict[str, list[tuple[float, bool]]] = defaultdict(list)
+        ep_stats = self.ep_stats
         stats = None
         latest_success = float("nan")
         bar = tqdm(
@@ -321,7 +327,7 @@ class Trainer:
                     t_last, s_last = now, self.step
                     writer.write(self.step, self.wall_time, _train_rows(ep_stats, stats, rate))
                     ep_stats.clear()
-                    next_log += log_every
+                    next_log = _next_multiple(self.step, cfg.log_every)
                     bar.set_postfix(steps_s=f"{rate:.0f}", success=f"{latest_success:.2f}")
                 if cfg.eval_every and self.step >= next_eval:
                     results = self._evaluate(cfg.eval_episodes)

@@ -1,0 +1,230 @@
+"""End-to-end tests of ``python -m morph.train`` and ``python -m morph.evaluate`` (tiny runs)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from morph import evaluate, train
+from morph.backbones import BACKBONES
+from morph.checkpoint import load_checkpoint
+from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE, DONE_FILE, EVAL_FILE, METRICS_FILE
+
+TINY = [
+    "--preset", "tiny",
+    "--set", "sac.learning_starts=64",
+    "--set", "sac.batch_size=32",
+    "--eval-every", "200",
+    "--eval-episodes", "2",
+    "--final-eval-episodes", "2",
+    "--checkpoint-every", "200",
+    "--log-every", "100",
+    "--no-progress",
+]  # fmt: skip
+
+
+def _train(tmp: Path, *extra: str) -> int:
+    return train.main([*TINY, *extra])
+
+
+def _metric_rows(run_dir: Path) -> list[dict[str, str]]:
+    with (run_dir / METRICS_FILE).open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backbone", sorted(BACKBONES))
+def test_train_then_evaluate_every_backbone(tmp_path: Path, backbone: str, capsys) -> None:
+    run = tmp_path / backbone
+    rc = _train(tmp_path, "--backbone", backbone, "--envs", "1-1,env5", "--eval-envs", "env4",
+                "--total-steps", "400", "--run-dir", str(run))  # fmt: skip
+    assert rc == 0
+    for name in (CONFIG_FILE, METRICS_FILE, EVAL_FILE, CHECKPOINT_FILE, DONE_FILE):
+        assert (run / name).exists(), name
+    config = json.loads((run / CONFIG_FILE).read_text())
+    assert config["backbone"] == backbone
+    assert config["param_counts"]["actor"] > 0 and config["param_counts"]["critic"] > 0
+    assert config["envs"] == ["1-1", "env5"]
+    out = capsys.readouterr().out
+    assert "env4" in out and "params" in out
+    metrics = {r["metric"] for r in _metric_rows(run)}
+    assert {"success_rate", "mean_return", "critic_loss", "actor_loss", "alpha"} <= metrics
+    out_csv = tmp_path / f"{backbone}-eval.csv"
+    rc = evaluate.main([str(run), "--envs", "env4,env7", "--episodes", "3", "--out", str(out_csv)])
+    assert rc == 0
+    with out_csv.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["morphology"] for r in rows] == ["env4", "env7"]
+    assert all(int(r["episodes"]) == 3 for r in rows)
+
+
+def test_evaluation_is_deterministic_and_seeded(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert _train(tmp_path, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4",
+                  "--total-steps", "200", "--run-dir", str(run)) == 0  # fmt: skip
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"e{i}.csv"
+        assert evaluate.main([str(run), "--envs", "env4", "--episodes", "4", "--out", str(out)]) == 0
+        outs.append(out.read_text())
+    assert outs[0] == outs[1]
+
+
+def test_zero_shot_on_longer_arm_for_sequence_backbones(tmp_path: Path) -> None:
+    run = tmp_path / "gru"
+    assert _train(tmp_path, "--backbone", "gru", "--envs", "1-1", "--eval-envs", "1-1",
+                  "--total-steps", "200", "--run-dir", str(run)) == 0  # fmt: skip
+    out = tmp_path / "zs.csv"
+    assert evaluate.main([str(run), "--envs", "env1,1-1-1-1-1-1-1-1", "--episodes", "2",
+                          "--out", str(out)]) == 0  # fmt: skip
+
+
+def test_mlp_rejects_more_links_than_built_for(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "mlp"
+    assert _train(tmp_path, "--backbone", "mlp", "--envs", "1-1", "--eval-envs", "1-1",
+                  "--total-steps", "200", "--run-dir", str(run)) == 0  # fmt: skip
+    capsys.readouterr()
+    assert evaluate.main([str(run), "--envs", "env4", "--episodes", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "built for at most 2 links" in err
+
+
+def test_unknown_backbone_is_a_clear_error(tmp_path: Path, capsys) -> None:
+    rc = _train(tmp_path, "--backbone", "lstm", "--total-steps", "100",
+                "--run-dir", str(tmp_path / "x"))  # fmt: skip
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "lstm" in err and "gru" in err and "transformer" in err
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--envs", "env10"], "unknown preset"),
+        (["--set", "sac.gama=0.9"], "unknown sac field 'gama'"),
+        (["--set", "sac.batch_size=1.5"], "sac.batch_size: expected int"),
+        (["--set", "gamma=0.9"], "sac.FIELD=VALUE"),
+        (["--preset", "huge"], "no preset 'huge'"),
+        (["--tag", "novalue"], "KEY=VALUE"),
+    ],
+)
+def test_bad_arguments(tmp_path: Path, capsys, args: list[str], message: str) -> None:
+    rc = _train(tmp_path, "--backbone", "mlp", "--total-steps", "100",
+                "--run-dir", str(tmp_path / "x"), *args)  # fmt: skip
+    assert rc == 2
+    assert message in capsys.readouterr().err
+
+
+def test_checkpoint_of_another_backbone_and_truncated_file(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "mlp"
+    assert _train(tmp_path, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4",
+                  "--total-steps", "200", "--run-dir", str(run)) == 0  # fmt: skip
+    capsys.readouterr()
+    rc = _train(tmp_path, "--backbone", "gru", "--envs", "env4", "--total-steps", "100",
+                "--init-from", str(run), "--run-dir", str(tmp_path / "ft"))  # fmt: skip
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "mlp" in err and "gru" in err
+    broken = tmp_path / "broken.pt"
+    data = (run / CHECKPOINT_FILE).read_bytes()
+    broken.write_bytes(data[: len(data) // 2])
+    assert evaluate.main([str(broken), "--envs", "env4", "--episodes", "1"]) == 2
+    assert "truncated or corrupt" in capsys.readouterr().err
+
+
+def test_fine_tune_from_checkpoint(tmp_path: Path) -> None:
+    pre = tmp_path / "pre"
+    assert _train(tmp_path, "--backbone", "gru", "--envs", "1-1,env1", "--eval-envs", "env4",
+                  "--total-steps", "200", "--run-dir", str(pre)) == 0  # fmt: skip
+    for mode in ("full", "frozen-trunk", "heads"):
+        ft = tmp_path / f"ft-{mode}"
+        assert _train(tmp_path, "--backbone", "gru", "--envs", "env4", "--eval-envs", "env4",
+                      "--total-steps", "200", "--init-from", str(pre / CHECKPOINT_FILE),
+                      "--finetune", mode, "--run-dir", str(ft)) == 0  # fmt: skip
+        config = json.loads((ft / CONFIG_FILE).read_text())
+        counts = config["param_counts"]
+        if mode == "full":
+            assert counts["actor_trainable"] == counts["actor"]
+        else:
+            assert counts["actor_trainable"] < counts["actor"]
+
+
+def test_refuses_to_overwrite_a_run(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "run"
+    args = ["--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4", "--total-steps", "100",
+            "--run-dir", str(run)]  # fmt: skip
+    assert _train(tmp_path, *args) == 0
+    assert _train(tmp_path, *args) == 2
+    assert "--resume" in capsys.readouterr().err
+
+
+def _wait_for(path: Path, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{path} did not appear within {timeout}s")
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_sigkill_then_resume_continues_exactly(tmp_path: Path) -> None:
+    """A run killed with SIGKILL resumes: step counter continues, metrics neither lost nor doubled,
+    and the result equals that of an uninterrupted run with the same seed."""
+    args = ["--backbone", "mlp", "--envs", "1-1,env4", "--eval-envs", "env4", "--seed", "3",
+            "--total-steps", "1200", "--eval-every", "400", "--checkpoint-every", "400"]  # fmt: skip
+    full = tmp_path / "full"
+    assert _train(tmp_path, *args, "--run-dir", str(full)) == 0
+
+    killed = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "morph.train", *TINY, *args, "--run-dir", str(killed)]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        _wait_for(killed / CHECKPOINT_FILE, timeout=120)
+        # Let it run past the checkpoint, so metrics rows exist that the checkpoint does not cover.
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            rows = _metric_rows(killed) if (killed / METRICS_FILE).exists() else []
+            if any(int(r["step"]) > 400 for r in rows) or proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    if (killed / DONE_FILE).exists():
+        pytest.skip("the run finished before it could be killed (machine too fast)")
+    step_at_kill = int(load_checkpoint(killed / CHECKPOINT_FILE)["step"])
+    assert 0 < step_at_kill < 1200
+
+    assert train.main(["--resume", "--run-dir", str(killed), "--no-progress"]) == 0
+    done = json.loads((killed / DONE_FILE).read_text())
+    assert done["step"] == 1200
+
+    full_rows = _metric_rows(full)
+    killed_rows = _metric_rows(killed)
+    key = lambda r: (int(r["step"]), r["morphology"], r["metric"])  # noqa: E731
+    assert sorted(map(key, killed_rows)) == sorted(map(key, full_rows))  # none lost or doubled
+    # Exact resume: learning quantities equal the uninterrupted run's.
+    def values(rows):
+        return {key(r): float(r["value"]) for r in rows if r["metric"] not in ("env_steps_per_s",)}
+
+    a, b = values(full_rows), values(killed_rows)
+    for k in a:
+        assert a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-6), k
+    assert (full / EVAL_FILE).read_text() == (killed / EVAL_FILE).read_text()
+
+
+def test_resume_of_a_finished_run_is_a_no_op(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "run"
+    assert _train(tmp_path, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4",
+                  "--total-steps", "100", "--run-dir", str(run)) == 0  # fmt: skip
+    assert train.main(["--resume", "--run-dir", str(run)]) == 0
+    assert "already finished" in capsys.readouterr().out
