@@ -28,11 +28,13 @@ def _flat(obs: VecObs, k: int, n: int) -> np.ndarray:
 
 
 def _policy_actions(t: int, obs: list[np.ndarray], controllers: list[ScriptedReacher], n_max: int):
-    """Scripted actions with a little random jitter (so episodes succeed); random pads."""
+    """Scripted actions with a little random jitter (so episodes succeed) for most arms; random
+    actions for arms 0 and 3 (so episodes are truncated); random pads."""
     rng = np.random.default_rng(t)
     actions = rng.uniform(-1.0, 1.0, size=(len(obs), n_max))
     for k, (o, c) in enumerate(zip(obs, controllers, strict=True)):
-        actions[k, : c.n_links] = c(o) + rng.uniform(-0.01, 0.01, c.n_links)
+        if k % 3 != 0:
+            actions[k, : c.n_links] = c(o) + rng.uniform(-0.01, 0.01, c.n_links)
     return actions
 
 
