@@ -45,6 +45,19 @@ stages:
         args: {finetune: full}
 sizes:
   full: {}
+  # The committed example of docs/results/ (about two hours on a 2-core CPU with 2 workers):
+  # gru and mlp at their CPU-sized default presets, 3 seeds instead of 10, 50k arm-steps of
+  # pretraining instead of 1M and 25k of fine-tuning instead of 500k, evaluation every 5k steps.
+  example:
+    args:
+      preset: default
+      eval_every: 5000
+    grid:
+      backbone: [gru, mlp]
+      seed: [0, 1, 2]
+    stages:
+      pretrain: {args: {total_steps: 50000}}
+      finetune: {args: {total_steps: 25000}}
   smoke:
     args:
       preset: tiny
