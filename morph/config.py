@@ -99,13 +99,17 @@ class TrainConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - names
         if unknown:
-            raise ValueError(f"unknown TrainConfig keys {sorted(unknown)}; expected {sorted(names)}")
+            raise ValueError(
+                f"unknown TrainConfig keys {sorted(unknown)}; expected {sorted(names)}"
+            )
         kwargs = dict(data)
         for key in ("envs", "eval_envs", "sac_overrides", "backbone_overrides"):
             if key in kwargs:
                 kwargs[key] = tuple(kwargs[key])
         if "tags" in kwargs:
-            kwargs["tags"] = tuple(sorted((str(k), str(v)) for k, v in dict(kwargs["tags"]).items()))
+            kwargs["tags"] = tuple(
+                sorted((str(k), str(v)) for k, v in dict(kwargs["tags"]).items())
+            )
         return cls(**kwargs)
 
 
@@ -209,7 +213,9 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
         return value
     if annotation is typing.Any:
         return value
-    raise ValueError(f"{where}: expected {getattr(annotation, '__name__', annotation)}; got {value!r}")
+    raise ValueError(
+        f"{where}: expected {getattr(annotation, '__name__', annotation)}; got {value!r}"
+    )
 
 
 def apply_overrides(base: Any, overrides: Sequence[str], what: str) -> Any:

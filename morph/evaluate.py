@@ -33,13 +33,19 @@ def load_agent(path: Path, device: str = "cpu") -> tuple[SACAgent, dict]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
-    p = argparse.ArgumentParser(prog="python -m morph.evaluate", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m morph.evaluate", description=__doc__.split("\n\n")[0]
+    )
     p.add_argument("source", type=Path, help="a run directory or a checkpoint file")
-    p.add_argument("--envs", default=",".join(f"env{i}" for i in range(1, 10)), help="morphology specs")
+    p.add_argument(
+        "--envs", default=",".join(f"env{i}" for i in range(1, 10)), help="morphology specs"
+    )
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed0", type=int, default=0, help="seed of the first episode")
     p.add_argument("--num-envs", type=int, default=50, help="episodes run side by side")
-    p.add_argument("--out", type=Path, default=None, help="CSV path (default: SOURCE_DIR/eval-<envs>.csv)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="CSV path (default: SOURCE_DIR/eval-<envs>.csv)"
+    )
     p.add_argument("--device", default="cpu")
     return p
 

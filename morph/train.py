@@ -55,7 +55,6 @@ from morph.run_dir import (
 from morph.sac import SACAgent, SACConfig, updates_due
 
 
-
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
     d = TrainConfig()
@@ -66,27 +65,74 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--backbone", default=d.backbone, help="registered backbone name")
     p.add_argument("--preset", default=d.preset, help="backbone preset (default, tiny, paper)")
-    p.add_argument("--envs", default=",".join(d.envs), help="training morphologies: specs or one sampler")
+    p.add_argument(
+        "--envs", default=",".join(d.envs), help="training morphologies: specs or one sampler"
+    )
     p.add_argument("--eval-envs", default=",".join(d.eval_envs), help="evaluation morphologies")
     p.add_argument("--total-steps", type=int, default=d.total_steps, help="env steps over all arms")
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<backbone>-s<seed>-<time>")
-    p.add_argument("--num-envs", type=int, default=d.num_envs, help="arms stepped together (0: 2 per training morphology)")
-    p.add_argument("--updates-per-step", type=float, default=None, help="gradient updates per arm-step (sac.updates_per_step)")
-    p.add_argument("--log-every", type=int, default=d.log_every, help="env steps between rows of training metrics")
+    p.add_argument(
+        "--run-dir", type=Path, default=None, help="default: runs/<backbone>-s<seed>-<time>"
+    )
+    p.add_argument(
+        "--num-envs",
+        type=int,
+        default=d.num_envs,
+        help="arms stepped together (0: 2 per training morphology)",
+    )
+    p.add_argument(
+        "--updates-per-step",
+        type=float,
+        default=None,
+        help="gradient updates per arm-step (sac.updates_per_step)",
+    )
+    p.add_argument(
+        "--log-every",
+        type=int,
+        default=d.log_every,
+        help="env steps between rows of training metrics",
+    )
     p.add_argument("--eval-every", type=int, default=d.eval_every)
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     p.add_argument("--final-eval-episodes", type=int, default=d.final_eval_episodes)
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
-    p.add_argument("--no-save-buffer", action="store_true", help="leave the replay buffer out of checkpoints")
+    p.add_argument(
+        "--no-save-buffer", action="store_true", help="leave the replay buffer out of checkpoints"
+    )
     p.add_argument("--device", default=d.device, help="cpu or cuda")
-    p.add_argument("--n-max", type=int, default=d.n_max, help="largest link count the networks accept (0: from the envs)")
+    p.add_argument(
+        "--n-max",
+        type=int,
+        default=d.n_max,
+        help="largest link count the networks accept (0: from the envs)",
+    )
     p.add_argument("--init-from", default=None, help="checkpoint (or run dir) to fine-tune from")
     p.add_argument("--finetune", default=d.finetune, choices=FINETUNE_MODES)
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="sac.FIELD=V or backbone.FIELD=V (repeatable)")
-    p.add_argument("--tag", dest="tags", action="append", default=[], metavar="KEY=VALUE", help="label stored in config.json (repeatable)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its checkpoint")
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is fastest for these small networks)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="sac.FIELD=V or backbone.FIELD=V (repeatable)",
+    )
+    p.add_argument(
+        "--tag",
+        dest="tags",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="label stored in config.json (repeatable)",
+    )
+    p.add_argument(
+        "--resume", action="store_true", help="continue the run in --run-dir from its checkpoint"
+    )
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (1 is fastest for these small networks)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -238,7 +284,9 @@ class Trainer:
 
     def restore(self) -> None:
         """Load the run's checkpoint (for ``--resume``)."""
-        ckpt = load_checkpoint(self.run_dir / CHECKPOINT_FILE, expected_backbone=self.config.backbone)
+        ckpt = load_checkpoint(
+            self.run_dir / CHECKPOINT_FILE, expected_backbone=self.config.backbone
+        )
         self.agent.load_state_dict(ckpt["agent"])
         if ckpt["buffer"] is not None:
             self.buffer.load_state_dict(ckpt["buffer"])
@@ -293,8 +341,12 @@ class Trainer:
         stats = None
         latest_success = float("nan")
         bar = tqdm(
-            total=cfg.total_steps, initial=self.step, unit="step", disable=not self.progress,
-            dynamic_ncols=True, mininterval=1.0,
+            total=cfg.total_steps,
+            initial=self.step,
+            unit="step",
+            disable=not self.progress,
+            dynamic_ncols=True,
+            mininterval=1.0,
         )
         t_last, s_last = time.perf_counter(), self.step
         t0 = time.perf_counter() - self.wall_time
@@ -347,7 +399,11 @@ class Trainer:
             self.save()
             atomic_write_json(
                 self.run_dir / DONE_FILE,
-                {"step": self.step, "wall_time": self.wall_time, "eval": [r.as_row() for r in results]},
+                {
+                    "step": self.step,
+                    "wall_time": self.wall_time,
+                    "eval": [r.as_row() for r in results],
+                },
             )
         finally:
             bar.close()

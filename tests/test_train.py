@@ -73,7 +73,9 @@ def test_evaluation_is_deterministic_and_seeded(tmp_path: Path) -> None:
     outs = []
     for i in range(2):
         out = tmp_path / f"e{i}.csv"
-        assert evaluate.main([str(run), "--envs", "env4", "--episodes", "4", "--out", str(out)]) == 0
+        assert (
+            evaluate.main([str(run), "--envs", "env4", "--episodes", "4", "--out", str(out)]) == 0
+        )
         outs.append(out.read_text())
     assert outs[0] == outs[1]
 
@@ -212,6 +214,7 @@ def test_sigkill_then_resume_continues_exactly(tmp_path: Path) -> None:
     killed_rows = _metric_rows(killed)
     key = lambda r: (int(r["step"]), r["morphology"], r["metric"])  # noqa: E731
     assert sorted(map(key, killed_rows)) == sorted(map(key, full_rows))  # none lost or doubled
+
     # Exact resume: learning quantities equal the uninterrupted run's.
     def values(rows):
         return {key(r): float(r["value"]) for r in rows if r["metric"] not in ("env_steps_per_s",)}
