@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from collections.abc import Iterable
-from contextlib import nullcontext
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,6 +50,7 @@ from morph.sac.alpha import Alpha, make_alpha
 from morph.sac.config import SACConfig
 from morph.sac.distributions import deterministic_action, sample_masked_tanh_gaussian
 from morph.sac.polyak import polyak_update
+from morph.sac.timing import NULL_TIMER, NullTimer, SectionTimer
 
 FINETUNE_MODES: tuple[str, ...] = ("full", "frozen-trunk", "heads")
 """Accepted values of :meth:`SACAgent.set_finetune_mode` (see the module docstring)."""
@@ -149,6 +150,17 @@ class SACAgent:
         """Gradient updates done so far (restored by :meth:`load_state_dict`)."""
         self.finetune_mode = "full"
         self.actor_optimizer, self.critic_optimizer = self._build_optimizers()
+        self.timer: NullTimer | SectionTimer = NULL_TIMER
+        """Times the sections of :meth:`update` (``critic``, ``actor``, ``temperature``,
+        ``target update``) when set to a :class:`morph.sac.timing.SectionTimer`; the default
+        does nothing."""
+        self._critic_terms_fn = self._critic_terms
+        self._actor_terms_fn = self._actor_terms
+        if config.compile:
+            # Compiled lazily, at the first call; the noise is drawn outside (a torch.Generator
+            # argument would break the graph).
+            self._critic_terms_fn = torch.compile(self._critic_terms, dynamic=False)
+            self._actor_terms_fn = torch.compile(self._actor_terms, dynamic=False)
 
     # ---------------------------------------------------------------- acting
 
@@ -188,7 +200,8 @@ class SACAgent:
                 f"mask must be bool of shape {tuple(tokens_t.shape[:2])}; got {mask_t.dtype} "
                 f"{tuple(mask_t.shape)}"
             )
-        mean, log_std = self.policy(tokens_t, mask_t, globals_t)
+        with matmul_precision(self.config.matmul_precision):
+            mean, log_std = self.policy(tokens_t, mask_t, globals_t)
         if deterministic:
             return deterministic_action(mean, mask_t)  # [K, N]
         return sample_masked_tanh_gaussian(mean, log_std, mask_t, generator=self.generator).action
@@ -203,67 +216,117 @@ class SACAgent:
     def _alpha_per_sample(self, group: torch.Tensor) -> torch.Tensor:
         return self.alpha.per_sample(group)  # [B]
 
+    def _noise(self, batch: Batch) -> torch.Tensor:
+        """Standard normal ``[B, N]`` from the agent's generator, as the policy sampler draws it."""
+        return torch.randn(
+            batch.mask.shape,
+            generator=self.generator,
+            device=batch.mask.device,
+            dtype=batch.tokens.dtype,
+        )
+
     @torch.no_grad()
     def critic_target(self, batch: Batch) -> torch.Tensor:
         """``y [B]`` of the module docstring (no gradient)."""
+        return self._target(batch, self._noise(batch), self._alpha_per_sample(batch.group))
+
+    def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(MSE(Q1, y) + MSE(Q2, y), mean Q)`` on the batch's stored actions."""
+        return self._critic_terms(batch, self._noise(batch), self._alpha_per_sample(batch.group))
+
+    def actor_loss(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(mean(alpha log pi - min Q), log pi [B])`` for a fresh reparameterised sample."""
+        return self._actor_terms(batch, self._noise(batch), self._alpha_per_sample(batch.group))
+
+    @torch.no_grad()
+    def _target(self, batch: Batch, noise: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
+        """``y [B]`` with the next-state policy noise ``[B, N]`` and ``alpha [B]`` given."""
         mean, log_std = self.policy(batch.next_tokens, batch.mask, batch.next_globals)
-        nxt = sample_masked_tanh_gaussian(mean, log_std, batch.mask, generator=self.generator)
+        nxt = sample_masked_tanh_gaussian(mean, log_std, batch.mask, noise=noise)
         q_next = torch.minimum(
             self.target_critics[0](batch.next_tokens, batch.mask, batch.next_globals, nxt.action),
             self.target_critics[1](batch.next_tokens, batch.mask, batch.next_globals, nxt.action),
         )  # [B]
-        soft_v = q_next - self._alpha_per_sample(batch.group) * nxt.log_prob  # [B]
+        soft_v = q_next - alpha * nxt.log_prob  # [B]
         not_done = (~batch.terminated).to(soft_v.dtype)  # [B]; truncation still bootstraps
         return batch.reward + self.config.gamma * not_done * soft_v  # [B]
 
-    def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(MSE(Q1, y) + MSE(Q2, y), mean Q)`` on the batch's stored actions."""
-        y = self.critic_target(batch)  # [B]
+    def _critic_terms(
+        self, batch: Batch, noise: torch.Tensor, alpha: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`critic_loss` with the target's policy noise ``[B, N]`` and ``alpha [B]`` given."""
+        y = self._target(batch, noise, alpha)  # [B]
         actions = torch.where(batch.mask, batch.actions, batch.actions.new_zeros(()))  # [B, N]
         q1 = self.critics[0](batch.tokens, batch.mask, batch.globals, actions)  # [B]
         q2 = self.critics[1](batch.tokens, batch.mask, batch.globals, actions)  # [B]
         loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
         return loss, 0.5 * (q1.detach().mean() + q2.detach().mean())
 
-    def actor_loss(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(mean(alpha log pi - min Q), log pi [B])`` for a fresh reparameterised sample."""
+    def _actor_terms(
+        self, batch: Batch, noise: torch.Tensor, alpha: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`actor_loss` with the policy noise ``[B, N]`` and ``alpha [B]`` given."""
         mean, log_std = self.policy(batch.tokens, batch.mask, batch.globals)  # [B, N] x2
-        pi = sample_masked_tanh_gaussian(mean, log_std, batch.mask, generator=self.generator)
+        pi = sample_masked_tanh_gaussian(mean, log_std, batch.mask, noise=noise)
         q = torch.minimum(
             self.critics[0](batch.tokens, batch.mask, batch.globals, pi.action),
             self.critics[1](batch.tokens, batch.mask, batch.globals, pi.action),
         )  # [B]
-        loss = (self._alpha_per_sample(batch.group) * pi.log_prob - q).mean()
+        loss = (alpha * pi.log_prob - q).mean()
         return loss, pi.log_prob
 
     # ---------------------------------------------------------------- update
 
     def update(self, batch: Batch) -> UpdateStats:
-        """One gradient step of the critics, the actor and the temperature; maybe the targets."""
+        """One gradient step of the critics, the actor and the temperature; maybe the targets.
+
+        The arithmetic of :meth:`critic_loss`, a critic step, :meth:`actor_loss` and an actor step,
+        with the same random draws (``tests/bench/test_train_bench.py`` checks that the result is
+        bitwise that of calling those methods in turn). What the update adds, for speed (each
+        measured in ``docs/benchmarks.md``, "Training throughput"):
+
+        * the noise of both policy samples is drawn up front, in the order the two losses draw it,
+          and ``alpha`` per sample is looked up once (it only changes after the actor step);
+        * ``config.matmul_precision`` is applied around the network passes (restored after);
+        * ``config.compile`` swaps in compiled versions of the two loss computations;
+        * the actor's backward stops at the actor's parameters (``backward(inputs=...)``): the
+          critics' weight gradients of the actor loss are never computed;
+        * one multi-tensor Polyak step covers both target critics;
+        * :attr:`timer` sections (no-ops unless a :class:`~morph.sac.timing.SectionTimer` is set).
+
+        Measured and not kept (slower on the CPU): one actor pass over ``[s'; s]`` (its backward
+        then runs over twice the rows), and both critics as one ``vmap`` or batched-matmul
+        ensemble.
+        """
         if batch.tokens.device != self.device:
             batch = batch.to(self.device, non_blocking=True)
         self._check_groups(batch.group)
-        critic_loss, q_mean = self.critic_loss(batch)
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self._clip(self.critic_optimizer)
-        self.critic_optimizer.step()
-
-        actor_loss, log_prob = self.actor_loss(batch)
-        actor_params = _params_of(self.actor_optimizer)
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward(inputs=actor_params)  # no gradient is accumulated into the critics
-        self._clip(self.actor_optimizer)
-        self.actor_optimizer.step()
-
-        n_real = batch.mask.sum(dim=-1)  # [B]
-        log_prob = log_prob.detach()  # [B]
-        alpha_loss = self.alpha.update(log_prob, n_real, batch.group)
-
+        timer = self.timer
+        noise_next = self._noise(batch)  # [B, N] drawn first, as critic_loss draws it
+        noise_pi = self._noise(batch)  # [B, N] then the actor loss's
+        alpha = self._alpha_per_sample(batch.group)  # [B]
+        with matmul_precision(self.config.matmul_precision):
+            with timer.section("critic"):
+                critic_loss, q_mean = self._critic_terms_fn(batch, noise_next, alpha)
+                self.critic_optimizer.zero_grad(set_to_none=True)
+                critic_loss.backward()
+                self._clip(self.critic_optimizer)
+                self.critic_optimizer.step()
+            with timer.section("actor"):
+                actor_loss, log_prob = self._actor_terms_fn(batch, noise_pi, alpha)
+                self.actor_optimizer.zero_grad(set_to_none=True)
+                # No gradient is computed for, or accumulated into, the critics.
+                actor_loss.backward(inputs=self._actor_params)
+                self._clip(self.actor_optimizer)
+                self.actor_optimizer.step()
+        with timer.section("temperature"):
+            n_real = batch.mask.sum(dim=-1)  # [B]
+            log_prob = log_prob.detach()  # [B]
+            alpha_loss = self.alpha.update(log_prob, n_real, batch.group)
         self.num_updates += 1
-        if self.num_updates % self.config.target_update_interval == 0:
-            for online, target in zip(self.critics, self.target_critics, strict=True):
-                polyak_update(online, target, self.config.tau)
+        with timer.section("target update"):
+            if self.num_updates % self.config.target_update_interval == 0:
+                polyak_update(self.critics, self.target_critics, self.config.tau)
         return UpdateStats(
             critic_loss=critic_loss.detach(),
             actor_loss=actor_loss.detach(),
@@ -319,6 +382,7 @@ class SACAgent:
                     f"fine-tune mode {self.finetune_mode!r} leaves the {what} of backbone "
                     f"{self.backbone_name!r} nothing to train (is all of it in .trunk?)"
                 )
+        self._actor_params = actor_params
         return (
             _adam(actor_params, self.config.actor_lr),
             _adam(critic_params, self.config.critic_lr),
@@ -459,6 +523,23 @@ class SACAgent:
         )
         agent.load_state_dict(state)
         return agent
+
+
+@contextmanager
+def matmul_precision(precision: str) -> Iterator[None]:
+    """Run the block with ``torch.set_float32_matmul_precision(precision)``, then restore it.
+
+    A no-op (no call into torch) when the process already uses ``precision``.
+    """
+    before = torch.get_float32_matmul_precision()
+    if before == precision:
+        yield
+        return
+    torch.set_float32_matmul_precision(precision)
+    try:
+        yield
+    finally:
+        torch.set_float32_matmul_precision(before)
 
 
 def resolve_backbone(backbone: str | Any) -> Any:

@@ -14,6 +14,7 @@ Modes (``SACConfig.alpha_mode``):
 * ``"auto-shared"`` (the default): one learned ``log alpha`` for every sample. Because the target
   is normalised per joint, one temperature means the same thing for every link count; there is one
   moving part instead of one per morphology, and the pooled batch gives it a low-variance gradient.
+  Updated with :class:`torch.optim.Adam` (a dense one-element parameter).
 * ``"auto-per-group"``: one learned ``log alpha`` per group id (the batch's ``group [B]``: the index
   of the training morphology, or ``n_links - 1`` for a random sampler). Worth it when morphologies
   differ strongly in difficulty, so that an easy arm can go greedy while a hard one keeps exploring.
@@ -142,25 +143,34 @@ class AutoAlpha(Alpha):
         self.per_group = per_group
         self.target_entropy_per_joint = float(target_entropy_per_joint)
         rows = num_groups if per_group else 1
-        # An embedding table with sparse gradients: SparseAdam then moves only the rows a batch
-        # touched (see the module docstring). With one row it is plain (lazy) Adam.
         # (from_pretrained: no random initialisation, so torch's global generator is not drawn.)
         start = torch.full((rows, 1), math.log(init_alpha), device=device)  # [rows, 1]
-        self._table = nn.Embedding.from_pretrained(start, freeze=False, sparse=True)
-        self.optimizer = torch.optim.SparseAdam(self._table.parameters(), lr=lr)
+        if per_group:
+            # An embedding table with sparse gradients: SparseAdam then moves only the rows a
+            # batch touched (see the module docstring).
+            self._table = nn.Embedding.from_pretrained(start, freeze=False, sparse=True)
+            self.optimizer: torch.optim.Optimizer = torch.optim.SparseAdam(
+                self._table.parameters(), lr=lr
+            )
+        else:
+            # One row, present in every batch: lazy Adam would be plain Adam. A dense gradient
+            # and torch.optim.Adam make the temperature step about twice as cheap as a sparse
+            # gradient through SparseAdam (107 vs 230 us per update on the 2-core build machine).
+            self._table = nn.Embedding.from_pretrained(start, freeze=False, sparse=False)
+            self.optimizer = torch.optim.Adam(self._table.parameters(), lr=lr, foreach=False)
 
     def log_alpha(self) -> torch.Tensor:
         weight = self._table.weight.detach()[:, 0]  # [rows]
         return weight if self.per_group else weight.expand(self.num_groups)  # [G]
 
-    def _rows(self, group: torch.Tensor) -> torch.Tensor:
-        return group if self.per_group else torch.zeros_like(group)  # [B]
-
     def loss(
         self, log_prob: torch.Tensor, n_real: torch.Tensor, group: torch.Tensor
     ) -> torch.Tensor:
         """The temperature loss of the module docstring (differentiable w.r.t. ``log alpha``)."""
-        log_alpha = self._table(self._rows(group))[:, 0]  # [B]
+        if self.per_group:
+            log_alpha = self._table(group)[:, 0]  # [B]
+        else:
+            log_alpha = self._table.weight[0, 0]  # [] the one shared row
         target = target_entropy(n_real, self.target_entropy_per_joint).to(log_prob)  # [B]
         return -(log_alpha * (log_prob + target).detach()).mean()
 
@@ -187,7 +197,13 @@ class AutoAlpha(Alpha):
             self._table.weight.copy_(rows[:, None])
         # deepcopy: Optimizer.load_state_dict keeps the given moment tensors by reference, so an
         # in-memory round trip would otherwise share (and double-update) them.
-        self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
+        saved = copy.deepcopy(state["optimizer"])
+        # States written before "auto-shared" moved from SparseAdam to Adam lack Adam's group
+        # keys (weight_decay, amsgrad, ...); the moments and step count mean the same in both.
+        for group in saved["param_groups"]:
+            for key, value in self.optimizer.defaults.items():
+                group.setdefault(key, value)
+        self.optimizer.load_state_dict(saved)
 
 
 def make_alpha(config: SACConfig, num_groups: int, device: torch.device | str = "cpu") -> Alpha:

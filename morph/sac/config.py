@@ -20,6 +20,10 @@ AlphaMode = Literal["auto-shared", "auto-per-group", "fixed"]
 ALPHA_MODES: tuple[str, ...] = ("auto-shared", "auto-per-group", "fixed")
 """Accepted values of :attr:`SACConfig.alpha_mode` (see :mod:`morph.sac.alpha`)."""
 
+MatmulPrecision = Literal["highest", "high", "medium"]
+MATMUL_PRECISIONS: tuple[str, ...] = ("highest", "high", "medium")
+"""Accepted values of :attr:`SACConfig.matmul_precision` (``torch.set_float32_matmul_precision``)."""
+
 
 @dataclass(frozen=True)
 class SACConfig:
@@ -75,6 +79,19 @@ class SACConfig:
     max_grad_norm: float | None = None
     """If set, clip the global gradient norm of each optimiser's parameters to this value."""
 
+    matmul_precision: MatmulPrecision = "highest"
+    """Precision of float32 matrix products while the agent updates and acts, set with
+    ``torch.set_float32_matmul_precision`` for the duration of the call (and restored after):
+    ``"highest"``, IEEE float32; ``"high"``, TF32 on CUDA; ``"medium"``, bfloat16 products
+    accumulated in float32 (oneDNN on CPUs with AMX / AVX512-BF16, bf16 tensor cores on CUDA).
+    Tensors stay float32 either way. Measured gain and learning check: ``docs/benchmarks.md``
+    ("Training throughput")."""
+
+    compile: bool = False
+    """Compile the update's two loss computations (critic, actor) with ``torch.compile`` on the
+    first update (tens of seconds per backbone). Off by default: on the 2-core CPU build machine it
+    made no backbone faster (``docs/benchmarks.md``, "Training throughput")."""
+
     def __post_init__(self) -> None:
         _check_real("gamma", self.gamma)
         if not 0.0 <= self.gamma < 1.0:
@@ -111,6 +128,12 @@ class SACConfig:
             _check_real("max_grad_norm", self.max_grad_norm)
             if not self.max_grad_norm > 0.0:
                 raise ValueError(f"max_grad_norm must be > 0 or None; got {self.max_grad_norm}")
+        if self.matmul_precision not in MATMUL_PRECISIONS:
+            raise ValueError(
+                f"matmul_precision must be one of {MATMUL_PRECISIONS}; got {self.matmul_precision!r}"
+            )
+        if not isinstance(self.compile, bool):
+            raise ValueError(f"compile must be a bool; got {self.compile!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain ``dict`` of the fields (for ``config.json`` and checkpoints)."""

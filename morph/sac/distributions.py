@@ -46,6 +46,7 @@ def sample_masked_tanh_gaussian(
     mask: torch.Tensor,
     *,
     generator: torch.Generator | None = None,
+    noise: torch.Tensor | None = None,
 ) -> PolicySample:
     """Draw ``a = tanh(mean + std * eps)`` at real slots, with its log-probability.
 
@@ -54,6 +55,8 @@ def sample_masked_tanh_gaussian(
         log_std: ``[B, N]`` Gaussian log standard deviations (already bounded by the caller).
         mask: ``[B, N]`` bool, True at real joints.
         generator: source of the noise ``eps``; the default generator when ``None``.
+        noise: ``[B, N]`` standard normal ``eps`` drawn by the caller (then ``generator`` is not
+            used). The SAC update draws the noise of all its samples up front, in one place.
 
     Returns:
         A :class:`PolicySample`; gradients reach ``mean`` and ``log_std`` at real slots only.
@@ -62,10 +65,13 @@ def sample_masked_tanh_gaussian(
     zero = mean.new_zeros(())
     mean = torch.where(mask, mean, zero)  # [B, N]
     log_std = torch.where(mask, log_std, zero)  # [B, N]
-    eps = torch.randn(
-        mean.shape, generator=generator, device=mean.device, dtype=mean.dtype
-    )  # [B, N]
-    eps = torch.where(mask, eps, zero)  # [B, N]
+    if noise is None:
+        noise = torch.randn(
+            mean.shape, generator=generator, device=mean.device, dtype=mean.dtype
+        )  # [B, N]
+    elif noise.shape != mean.shape:
+        raise ValueError(f"noise must have shape {tuple(mean.shape)}; got {tuple(noise.shape)}")
+    eps = torch.where(mask, noise, zero)  # [B, N]
     u = mean + log_std.exp() * eps  # [B, N]
     # log N(u; mean, std) with (u - mean) / std == eps exactly.
     per_joint = -0.5 * eps.square() - log_std - _LOG_SQRT_2PI - tanh_log_det_jacobian(u)  # [B, N]
