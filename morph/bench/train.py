@@ -8,7 +8,8 @@ Run ``python -m morph.bench train`` (``--help`` for every option)::
                                             when stable-baselines3 is not installed)
     --arms 4,8                              extra morph `mlp` rows with K arms stepped together
     --bf16                                  extra rows with SACConfig.matmul_precision="medium"
-    --compile                               extra rows with SACConfig.compile=True
+    --compile                               extra rows with SACConfig.compile=True (and with
+                                            both, given both flags)
     --repeats 3 --threads 1 --device cpu --json PATH
     --scaling                               env steps/s as N grows and as morphologies mix
     --memory                                peak RSS of a default training run, bytes/transition
@@ -23,7 +24,7 @@ calls are wrapped in a :class:`morph.sac.timing.SectionTimer` and whose agent ti
 of its update. Rows with K arms make K updates per vector step (one per arm-step): the same work
 per transition.
 
-Printed per row: env steps/s after learning starts (the median over the repeats; the rows of one
+Printed per row: env steps/s after the first update (the median over the repeats; the rows of one
 repeat run back to back, so SB3 and morph share the machine's load), the ratio to SB3, and for
 morph the time per env step split into env, act, buffer add, buffer sample and the update's
 sections (critic, actor, temperature, target update, rest of the update), beside a floor: the bare
@@ -140,6 +141,8 @@ def default_cases(args: argparse.Namespace) -> list[Case]:
             cases.append(Case(name, precision="medium"))
         if args.compile:
             cases.append(Case(name, compile=True))
+        if args.bf16 and args.compile:
+            cases.append(Case(name, precision="medium", compile=True))
     if "mlp" in args.backbones:
         cases += [Case("mlp", arms=k) for k in args.arms if k != 1]
     return cases
@@ -188,9 +191,10 @@ def morph_train_config(
 def run_morph(case: Case, steps: int, learning_starts: int, seed: int, device: str) -> dict:
     """Train one morph row with the real loop; rates and the per-step breakdown.
 
-    The timed window starts at the env step that brings the arm-step count to
-    ``learning_starts`` (the first step followed by updates) and ends when the last update
-    returns; its steps are ``steps - (arm-steps before that env step)``.
+    The timed window opens at the first env step after the first gradient update (so that the
+    first update, which compiles in ``compile`` rows, is reported apart, as ``first_update_s``)
+    and closes when the last update returns; its steps are ``steps - (arm-steps done when it
+    opens)``, each followed by one update per arm.
     """
     from morph.train import Trainer  # the training loop (imported here: it pulls in tqdm etc.)
 
@@ -200,11 +204,10 @@ def run_morph(case: Case, steps: int, learning_starts: int, seed: int, device: s
             trainer = Trainer(config, Path(run_dir), progress=False)
         timer = SectionTimer(trainer.agent.device)
         window: dict[str, Any] = {"updates": 0}
-        k = trainer.layout.num_envs
         env_step = _timed(trainer.env.step, timer, "env")
 
         def step(actions: np.ndarray) -> Any:
-            if "t0" not in window and trainer.step + k >= learning_starts:
+            if "t0" not in window and "first_update_s" in window:
                 timer.reset()
                 window.update(t0=time.perf_counter(), s0=trainer.step)
             return env_step(actions)
@@ -277,8 +280,10 @@ def sb3_available() -> bool:
 def run_sb3(steps: int, learning_starts: int, seed: int, device: str) -> dict:
     """Train SB3 SAC on :data:`BENCH_ENV` with morph's ``mlp`` network; env steps/s after warm-up.
 
-    SB3 trains after an env step once ``num_timesteps > learning_starts``, so the window opens at
-    the callback of step ``learning_starts`` and closes when ``learn`` returns.
+    SB3 trains after an env step once ``num_timesteps > learning_starts``. As for morph, the
+    window opens after the first update: at the callback of step ``learning_starts + 2``, just
+    before the second update (the env step before it is left out), and closes when ``learn``
+    returns.
     """
     import gymnasium
     from stable_baselines3 import SAC
@@ -292,7 +297,7 @@ def run_sb3(steps: int, learning_starts: int, seed: int, device: str) -> dict:
             self.t0: float | None = None
 
         def _on_step(self) -> bool:
-            if self.num_timesteps == learning_starts:
+            if self.num_timesteps == learning_starts + 2:
                 self.t0 = time.perf_counter()
             return True
 
@@ -320,8 +325,8 @@ def run_sb3(steps: int, learning_starts: int, seed: int, device: str) -> dict:
     end = time.perf_counter()
     env.close()
     if window.t0 is None:
-        raise ValueError(f"--steps ({steps}) must exceed --learning-starts ({learning_starts})")
-    timed_steps = steps - learning_starts
+        raise ValueError(f"--steps ({steps}) must exceed --learning-starts ({learning_starts}) + 2")
+    timed_steps = steps - learning_starts - 1  # updates 2 .. steps - learning_starts
     return {
         "case": "sb3 mlp",
         "steps_per_s": timed_steps / (end - window.t0),

@@ -282,21 +282,23 @@ class SACAgent:
 
         The arithmetic of :meth:`critic_loss`, a critic step, :meth:`actor_loss` and an actor step,
         with the same random draws (``tests/bench/test_train_bench.py`` checks that the result is
-        bitwise that of calling those methods in turn). What the update adds, for speed (each
-        measured in ``docs/benchmarks.md``, "Training throughput"):
+        bitwise that of calling those methods in turn). For speed (figures from
+        ``python -m morph.bench train``, in ``docs/benchmarks.md``, "Training throughput"):
 
         * the noise of both policy samples is drawn up front, in the order the two losses draw it,
-          and ``alpha`` per sample is looked up once (it only changes after the actor step);
-        * ``config.matmul_precision`` is applied around the network passes (restored after);
-        * ``config.compile`` swaps in compiled versions of the two loss computations;
+          and ``alpha`` per sample is looked up once (it only changes after the actor step), so
+          that the loss computations are pure tensor functions that ``torch.compile`` can take;
+        * ``config.compile`` swaps in compiled versions of them (gru -26 % per update);
+        * ``config.matmul_precision`` is applied around the network passes, and restored after
+          (``"medium"``: mlp -14 %);
         * the actor's backward stops at the actor's parameters (``backward(inputs=...)``): the
           critics' weight gradients of the actor loss are never computed;
-        * one multi-tensor Polyak step covers both target critics;
-        * :attr:`timer` sections (no-ops unless a :class:`~morph.sac.timing.SectionTimer` is set).
+        * :attr:`timer` sections cost a method call unless a
+          :class:`~morph.sac.timing.SectionTimer` is set.
 
         Measured and not kept (slower on the CPU): one actor pass over ``[s'; s]`` (its backward
-        then runs over twice the rows), and both critics as one ``vmap`` or batched-matmul
-        ensemble.
+        then runs over twice the rows: +28 % actor time for the mlp), and both critics as one
+        ``vmap`` ensemble (+28 %) or batched-matmul ensemble (no gain with bf16 products).
         """
         if batch.tokens.device != self.device:
             batch = batch.to(self.device, non_blocking=True)

@@ -84,13 +84,17 @@ class SACConfig:
     ``torch.set_float32_matmul_precision`` for the duration of the call (and restored after):
     ``"highest"``, IEEE float32; ``"high"``, TF32 on CUDA; ``"medium"``, bfloat16 products
     accumulated in float32 (oneDNN on CPUs with AMX / AVX512-BF16, bf16 tensor cores on CUDA).
-    Tensors stay float32 either way. Measured gain and learning check: ``docs/benchmarks.md``
-    ("Training throughput")."""
+    Tensors stay float32 either way. ``"medium"`` made the mlp's update 14 % faster (27 % with
+    ``compile``) and did not change what it learned; it does not help the other backbones (their
+    small products get slower in bf16). Figures: ``docs/benchmarks.md`` ("Training throughput")."""
 
     compile: bool = False
-    """Compile the update's two loss computations (critic, actor) with ``torch.compile`` on the
-    first update (tens of seconds per backbone). Off by default: on the 2-core CPU build machine it
-    made no backbone faster (``docs/benchmarks.md``, "Training throughput")."""
+    """Compile the update's two loss computations (critic, actor) with ``torch.compile`` at the
+    first update. Measured on the 2-core CPU build machine (``docs/benchmarks.md``, "Training
+    throughput"): gru -26 % per update, mlp -1 % (-16 % with ``matmul_precision="medium"``),
+    transformer none; compiling takes 24-48 s with an empty inductor cache, 2-3 s with a warm one.
+    Off by default: tests and short runs would pay the compilation, and the gnn (whose node count
+    follows the batch's link counts) would recompile. Worth it for 15-30 min gru or mlp runs."""
 
     def __post_init__(self) -> None:
         _check_real("gamma", self.gamma)

@@ -230,10 +230,11 @@ def test_tiny_train_benchmark(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         parts = row["ms_per_step"]
         assert set(parts) >= {*train_bench.LOOP_SECTIONS, *train_bench.UPDATE_SECTIONS}
         assert all(parts[k] > 0 for k in ("env", "buffer sample", "critic", "actor"))
-        # the K=1 run times steps 256..290 (35 env steps, 35 updates); K=2 steps 256..290 too
-        assert row["timed_steps"] == 35 if row["arms"] == 1 else row["timed_steps"] == 36
+        # The window opens after the first update (at arm-step 256): steps 257..290, each with
+        # one update per arm-step, for K = 1 and K = 2 alike.
+        assert row["timed_steps"] == 34
     if train_bench.sb3_available():
-        assert rows["sb3 mlp"]["timed_steps"] == 34 and rows["sb3 mlp"]["ratio_to_sb3"] == 1.0
+        assert rows["sb3 mlp"]["timed_steps"] == 33 and rows["sb3 mlp"]["ratio_to_sb3"] == 1.0
         assert rows["morph mlp K=1"]["ratio_to_sb3"] > 0
 
 
