@@ -13,7 +13,7 @@ import dataclasses
 import types
 import typing
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import yaml
@@ -129,7 +129,7 @@ class RunLayout:
     eval: tuple[Morphology, ...]
     n_max: int
     num_envs: int
-    num_groups: int = field(default=1)
+    num_groups: int = 1
 
     @classmethod
     def from_config(cls, config: TrainConfig) -> RunLayout:
@@ -185,7 +185,7 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
                 return _coerce(value, arm, where)
             except ValueError as err:
                 errors.append(str(err))
-        raise ValueError(f"{where}: {value!r} fits none of {annotation}")
+        raise ValueError(f"{where}: {value!r} fits none of {annotation} ({'; '.join(errors)})")
     if origin is typing.Literal:
         if value in typing.get_args(annotation):
             return value

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.stats import binomtest
 
+from morph.envs import MultiMorphologyVectorEnv
 from morph.layout import VecObs
 from morph.morphology import THETA_MAX, Morphology
 
@@ -58,8 +59,6 @@ def evaluate_policy(
     seed0: int = 0,
 ) -> list[EvalResult]:
     """Run ``episodes`` deterministic episodes per morphology (seeds ``seed0 ... seed0+E-1``)."""
-    from morph.envs import MultiMorphologyVectorEnv
-
     if episodes <= 0:
         raise ValueError(f"episodes must be positive; got {episodes}")
     results = []
@@ -81,7 +80,9 @@ def evaluate_policy(
     return results
 
 
-def _play_batch(env, policy: Policy, seed: int) -> tuple[list[float], list[bool], list[int]]:
+def _play_batch(
+    env: MultiMorphologyVectorEnv, policy: Policy, seed: int
+) -> tuple[list[float], list[bool], list[int]]:
     """One episode per arm; arm k is reset with ``seed + k``."""
     k = env.num_envs
     obs = env.reset(seed=seed)

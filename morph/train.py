@@ -21,6 +21,7 @@ the replay buffer (unless ``--no-save-buffer``), every RNG state, the envs' stat
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from collections import defaultdict
@@ -252,7 +253,7 @@ class Trainer:
         """What ``config.json`` holds."""
         out = self.config.to_json()
         out.update(
-            backbone_config=_asdict(self.backbone_config),
+            backbone_config=dataclasses.asdict(self.backbone_config),
             sac=self.sac_config.to_dict(),
             param_counts=self.agent.parameter_counts(),
             n_max_resolved=self.layout.n_max,
@@ -268,7 +269,7 @@ class Trainer:
         """Write the checkpoint atomically."""
         payload = {
             "backbone": self.config.backbone,
-            "backbone_config": _asdict(self.backbone_config),
+            "backbone_config": dataclasses.asdict(self.backbone_config),
             "sac_config": self.sac_config.to_dict(),
             "n_max": self.layout.n_max,
             "train_config": self.config.to_json(),
@@ -454,12 +455,6 @@ def _eval_rows(results: list[EvalResult]) -> list[tuple[str, str, float]]:
         rows.append((r.morphology, "success_rate", r.success_rate))
         rows.append((r.morphology, "mean_return", r.mean_return))
     return rows
-
-
-def _asdict(config: Any) -> dict[str, Any]:
-    import dataclasses
-
-    return dataclasses.asdict(config)
 
 
 def _default_run_dir(config: TrainConfig) -> Path:
