@@ -45,19 +45,19 @@ stages:
         args: {finetune: full}
 sizes:
   full: {}
-  # The committed example of docs/results/ (about two hours on a 2-core CPU with 2 workers):
-  # gru and mlp at their CPU-sized default presets, 3 seeds instead of 10, 50k arm-steps of
-  # pretraining instead of 1M and 25k of fine-tuning instead of 500k, evaluation every 5k steps.
+  # The committed example of docs/results/ (sized for a 2-core CPU with 2 workers, about 1.5 h):
+  # gru and mlp at their CPU-sized default presets, 3 seeds instead of 10, 20k arm-steps of
+  # pretraining instead of 1M and 10k of fine-tuning instead of 500k, evaluation every 2.5k steps.
   example:
     args:
       preset: default
-      eval_every: 5000
+      eval_every: 2500
     grid:
       backbone: [gru, mlp]
       seed: [0, 1, 2]
     stages:
-      pretrain: {args: {total_steps: 50000}}
-      finetune: {args: {total_steps: 25000}}
+      pretrain: {args: {total_steps: 20000}}
+      finetune: {args: {total_steps: 10000}}
   smoke:
     args:
       preset: tiny

@@ -231,7 +231,8 @@ class SACAgent:
         return self._target(batch, self._noise(batch), self._alpha_per_sample(batch.group))
 
     def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(MSE(Q1, y) + MSE(Q2, y), mean Q)`` on the batch's stored actions."""
+        """``(loss(Q1, y) + loss(Q2, y), mean Q)`` on the batch's stored actions (MSE or Huber,
+        :attr:`SACConfig.critic_loss`)."""
         return self._critic_terms(batch, self._noise(batch), self._alpha_per_sample(batch.group))
 
     def actor_loss(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
@@ -259,7 +260,11 @@ class SACAgent:
         actions = torch.where(batch.mask, batch.actions, batch.actions.new_zeros(()))  # [B, N]
         q1 = self.critics[0](batch.tokens, batch.mask, batch.globals, actions)  # [B]
         q2 = self.critics[1](batch.tokens, batch.mask, batch.globals, actions)  # [B]
-        loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
+        if self.config.critic_loss == "huber":
+            delta = self.config.huber_delta
+            loss = F.huber_loss(q1, y, delta=delta) + F.huber_loss(q2, y, delta=delta)
+        else:
+            loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
         return loss, 0.5 * (q1.detach().mean() + q2.detach().mean())
 
     def _actor_terms(

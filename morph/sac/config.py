@@ -20,6 +20,10 @@ AlphaMode = Literal["auto-shared", "auto-per-group", "fixed"]
 ALPHA_MODES: tuple[str, ...] = ("auto-shared", "auto-per-group", "fixed")
 """Accepted values of :attr:`SACConfig.alpha_mode` (see :mod:`morph.sac.alpha`)."""
 
+CriticLoss = Literal["mse", "huber"]
+CRITIC_LOSSES: tuple[str, ...] = ("mse", "huber")
+"""Accepted values of :attr:`SACConfig.critic_loss`."""
+
 MatmulPrecision = Literal["highest", "high", "medium"]
 MATMUL_PRECISIONS: tuple[str, ...] = ("highest", "high", "medium")
 """Accepted values of :attr:`SACConfig.matmul_precision` (``torch.set_float32_matmul_precision``)."""
@@ -76,6 +80,15 @@ class SACConfig:
     target_update_interval: int = 1
     """Gradient updates between two Polyak updates of the target critics."""
 
+    critic_loss: CriticLoss = "mse"
+    """Regression loss of each critic on its TD target: ``"mse"`` (squared error, SAC's) or
+    ``"huber"`` (``F.huber_loss`` with :attr:`huber_delta`: quadratic within ``delta`` of the
+    target, linear beyond, so one transition's gradient is at most ``delta`` however far its target
+    jumps, e.g. when the first +250 success bonus enters the buffer)."""
+
+    huber_delta: float = 1.0
+    """Where the Huber loss turns from quadratic to linear, in units of Q."""
+
     max_grad_norm: float | None = None
     """If set, clip the global gradient norm of each optimiser's parameters to this value."""
 
@@ -128,6 +141,11 @@ class SACConfig:
             raise ValueError(
                 f"log_std_min must be < log_std_max; got {self.log_std_min} >= {self.log_std_max}"
             )
+        if self.critic_loss not in CRITIC_LOSSES:
+            raise ValueError(f"critic_loss must be one of {CRITIC_LOSSES}; got {self.critic_loss!r}")
+        _check_real("huber_delta", self.huber_delta)
+        if not self.huber_delta > 0.0:
+            raise ValueError(f"huber_delta must be > 0; got {self.huber_delta}")
         if self.max_grad_norm is not None:
             _check_real("max_grad_norm", self.max_grad_norm)
             if not self.max_grad_norm > 0.0:

@@ -246,6 +246,27 @@ def test_critic_target_bootstraps_through_truncation_not_termination():
     assert y[1].item() != batch.reward[1].item()  # truncated only: bootstrapped
 
 
+@pytest.mark.parametrize("kind", ["mse", "huber"])
+def test_critic_loss_is_the_configured_regression_on_the_target(kind):
+    agent = _agent(LinkMLPBackbone, critic_loss=kind, huber_delta=0.5)
+    batch = make_batch(MIXED, seed=13)
+    state = agent.generator.get_state()
+    loss, _ = agent.critic_loss(batch)
+    agent.generator.set_state(state)
+    y = agent.critic_target(batch)  # [B], the same noise
+    expected = 0.0
+    with torch.no_grad():
+        for critic in agent.critics:
+            q = critic(batch.tokens, batch.mask, batch.globals, batch.actions)  # [B]
+            err = (q - y).abs()
+            if kind == "mse":
+                per = err**2
+            else:  # by hand: 0.5 e^2 within delta, delta (e - 0.5 delta) beyond
+                per = torch.where(err <= 0.5, 0.5 * err**2, 0.5 * (err - 0.25))
+            expected += per.mean().item()
+    assert loss.item() == pytest.approx(expected, rel=1e-5)
+
+
 # ---------------------------------------------------------------- fine-tuning
 
 

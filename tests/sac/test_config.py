@@ -36,6 +36,8 @@ def test_defaults_are_the_documented_ones():
         ("gamma", float("nan"), "gamma must be a finite number"),
         ("max_grad_norm", 0.0, "max_grad_norm must be > 0"),
         ("target_update_interval", 0, "target_update_interval must be >= 1"),
+        ("critic_loss", "l1", "critic_loss must be one of"),
+        ("huber_delta", 0.0, "huber_delta must be > 0"),
     ],
 )
 def test_bad_values_raise_clear_errors(field, value, match):
