@@ -54,6 +54,10 @@ class GRUConfig:
     """Also run each GRU tip to base and concatenate both directions. The context is then
     ``[h_fwd after the last real link, h_bwd after the first]``; per-link outputs see the whole arm.
     Off in the paper."""
+    critic_layer_norm: bool = False
+    """``LayerNorm`` after every hidden ``Linear`` of the critic's MLP (the actor's is unchanged),
+    as in the LayerNorm critics of recent off-policy work: it bounds the features a TD target jump
+    (the first +250 success bonuses) can blow up."""
 
     def __post_init__(self) -> None:
         check_positive(
@@ -61,6 +65,8 @@ class GRUConfig:
         )
         if not isinstance(self.bidirectional, bool):
             raise ValueError(f"bidirectional must be a bool; got {self.bidirectional!r}")
+        if not isinstance(self.critic_layer_norm, bool):
+            raise ValueError(f"critic_layer_norm must be a bool; got {self.critic_layer_norm!r}")
 
 
 def _scan(
@@ -187,7 +193,11 @@ class GRUCritic(nn.Module):
         self.spec = spec
         self.trunk = MaskedGRU(spec.token_dim + 1, config.gru_hidden, config.bidirectional)
         self.head = make_mlp(
-            self.trunk.output_size + spec.global_dim, config.mlp_hidden, config.mlp_layers, 1
+            self.trunk.output_size + spec.global_dim,
+            config.mlp_hidden,
+            config.mlp_layers,
+            1,
+            layer_norm=config.critic_layer_norm,
         )
 
     def forward(

@@ -7,9 +7,11 @@ import torch.nn.functional as F
 from torch import nn
 
 
-def make_mlp(in_dim: int, hidden: int, n_layers: int, out_dim: int | None) -> nn.Sequential:
+def make_mlp(
+    in_dim: int, hidden: int, n_layers: int, out_dim: int | None, *, layer_norm: bool = False
+) -> nn.Sequential:
     """``n_layers`` blocks of ``Linear -> ReLU`` (in place) of width ``hidden``, then an optional
-    output layer.
+    output layer. With ``layer_norm`` each block is ``Linear -> LayerNorm -> ReLU``.
 
     Args:
         in_dim: input features.
@@ -17,6 +19,8 @@ def make_mlp(in_dim: int, hidden: int, n_layers: int, out_dim: int | None) -> nn
         n_layers: number of hidden ``Linear -> ReLU`` blocks (0 gives a single linear map).
         out_dim: features of a final ``Linear`` without activation, or ``None`` to end on the last
             hidden activation (a trunk).
+        layer_norm: normalise every hidden layer's pre-activations (``nn.LayerNorm``, learned
+            scale and shift), which keeps a critic's features bounded when its targets jump.
 
     Returns:
         The ``nn.Sequential``; with ``n_layers == 0`` and ``out_dim is None``, the identity.
@@ -27,7 +31,10 @@ def make_mlp(in_dim: int, hidden: int, n_layers: int, out_dim: int | None) -> nn
         # In place: the Linear's output is not needed by its backward, so ReLU may overwrite it
         # (one allocation and one pass over memory less per layer; about 3 % of a SAC update of
         # the mlp backbone, measured with morph.bench train on the 2-core build machine).
-        layers += [nn.Linear(width, hidden), nn.ReLU(inplace=True)]
+        layers.append(nn.Linear(width, hidden))
+        if layer_norm:
+            layers.append(nn.LayerNorm(hidden))
+        layers.append(nn.ReLU(inplace=True))
         width = hidden
     if out_dim is not None:
         layers.append(nn.Linear(width, out_dim))

@@ -31,9 +31,15 @@ class MLPConfig:
     """Width of every hidden layer."""
     layers: int = 2
     """Number of hidden layers."""
+    critic_layer_norm: bool = False
+    """``LayerNorm`` after every hidden ``Linear`` of the critic's MLP (the actor's is unchanged),
+    as in the LayerNorm critics of recent off-policy work: it bounds the features a TD target jump
+    (the first +250 success bonuses) can blow up."""
 
     def __post_init__(self) -> None:
         check_positive(hidden=self.hidden, layers=self.layers)
+        if not isinstance(self.critic_layer_norm, bool):
+            raise ValueError(f"critic_layer_norm must be a bool; got {self.critic_layer_norm!r}")
 
 
 def _pad_links(x: torch.Tensor, n_max: int) -> torch.Tensor:
@@ -89,7 +95,9 @@ class MLPCritic(nn.Module):
         check_config(config, MLPConfig)
         self.spec = spec
         in_dim = spec.n_max * (spec.token_dim + 2) + spec.global_dim
-        self.trunk = make_mlp(in_dim, config.hidden, config.layers, out_dim=None)
+        self.trunk = make_mlp(
+            in_dim, config.hidden, config.layers, out_dim=None, layer_norm=config.critic_layer_norm
+        )
         self.head = nn.Linear(config.hidden, 1)
 
     def forward(

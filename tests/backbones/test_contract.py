@@ -37,6 +37,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gnn-sum": ("gnn", {"q_aggregate": "sum"}),
     "transformer-sum": ("transformer", {"q_aggregate": "sum"}),
     "transformer-learned": ("transformer", {"position": "learned"}),
+    "mlp-layernorm": ("mlp", {"critic_layer_norm": True}),
+    "gru-layernorm": ("gru", {"critic_layer_norm": True}),
 }
 
 CASES = [pytest.param(name, {}, id=name) for name in BACKBONES] + [

@@ -23,6 +23,12 @@ def test_make_mlp() -> None:
     trunk = make_mlp(3, 8, 1, None)
     assert [type(m) for m in trunk] == [nn.Linear, nn.ReLU]
     assert len(make_mlp(3, 8, 0, None)) == 0
+    normed = make_mlp(3, 8, 2, 1, layer_norm=True)
+    kinds = [nn.Linear, nn.LayerNorm, nn.ReLU] * 2 + [nn.Linear]
+    assert [type(m) for m in normed] == kinds
+    x = torch.randn(5, 3) * 1e3  # huge inputs: the hidden features stay normalised
+    hidden = normed[:2](x)
+    assert torch.allclose(hidden.mean(-1), torch.zeros(5), atol=1e-4)
 
 
 def test_mask_links_zeroes_padding_even_nan() -> None:
