@@ -7,7 +7,8 @@ the networks except for their ``.trunk`` (fine-tuning). One update on a :class:`
 * critic target ``y = r + gamma * (1 - terminated) * (min_j Q'_j(s', a') - alpha_b log pi(a'|s'))``
   with ``a' ~ pi(.|s')``: a time-limit step (``truncated``) still bootstraps, a success
   (``terminated``) does not;
-* critic loss ``MSE(Q_1(s, a), y) + MSE(Q_2(s, a), y)``, one Adam over both critics;
+* critic loss ``L(Q_1(s, a), y) + L(Q_2(s, a), y)`` with ``L`` Huber (default) or MSE, one Adam
+  over both critics;
 * actor loss ``mean(alpha_b log pi(a~|s) - min_j Q_j(s, a~))`` with ``a~ ~ pi(.|s)``
   (reparameterised); gradients are taken w.r.t. the actor's parameters only;
 * the temperature step of :mod:`morph.sac.alpha` on the same ``log pi(a~|s)``;
@@ -60,7 +61,7 @@ FINETUNE_MODES: tuple[str, ...] = ("full", "frozen-trunk", "heads")
 class UpdateStats:
     """What one :meth:`SACAgent.update` measured; tensors on the agent's device, not synced."""
 
-    critic_loss: torch.Tensor  # [] MSE(Q1, y) + MSE(Q2, y)
+    critic_loss: torch.Tensor  # [] L(Q1, y) + L(Q2, y)
     actor_loss: torch.Tensor  # [] mean(alpha log pi - min Q)
     alpha: torch.Tensor  # [num_groups] temperature per group after the step
     alpha_loss: torch.Tensor | None  # [] temperature loss; None with alpha_mode="fixed"
