@@ -54,10 +54,12 @@ class GRUConfig:
     """Also run each GRU tip to base and concatenate both directions. The context is then
     ``[h_fwd after the last real link, h_bwd after the first]``; per-link outputs see the whole arm.
     Off in the paper."""
-    critic_layer_norm: bool = False
+    critic_layer_norm: bool = True
     """``LayerNorm`` after every hidden ``Linear`` of the critic's MLP (the actor's is unchanged),
-    as in the LayerNorm critics of recent off-policy work: it bounds the features a TD target jump
-    (the first +250 success bonuses) can blow up."""
+    as in the LayerNorm critics of recent off-policy work: it bounds the features that a jump of
+    the TD targets (the first +250 success bonuses) can blow up. On by default: without it, success
+    on ``env4`` rose to 10-20 % and collapsed to 0-4 % once the first bonuses entered the buffer;
+    with it, the ``mlp`` reached 90 % at 55k steps (seed 0, ``docs/learning.md``)."""
 
     def __post_init__(self) -> None:
         check_positive(

@@ -31,10 +31,12 @@ class MLPConfig:
     """Width of every hidden layer."""
     layers: int = 2
     """Number of hidden layers."""
-    critic_layer_norm: bool = False
+    critic_layer_norm: bool = True
     """``LayerNorm`` after every hidden ``Linear`` of the critic's MLP (the actor's is unchanged),
-    as in the LayerNorm critics of recent off-policy work: it bounds the features a TD target jump
-    (the first +250 success bonuses) can blow up."""
+    as in the LayerNorm critics of recent off-policy work: it bounds the features that a jump of
+    the TD targets (the first +250 success bonuses) can blow up. On by default: without it, success
+    on ``env4`` rose to 10-20 % and collapsed to 0-4 % once the first bonuses entered the buffer;
+    with it, the ``mlp`` reached 90 % at 55k steps (seed 0, ``docs/learning.md``)."""
 
     def __post_init__(self) -> None:
         check_positive(hidden=self.hidden, layers=self.layers)

@@ -3,7 +3,8 @@
 Run ``python -m morph.bench train`` (``--help`` for every option)::
 
     --steps 1500 --learning-starts 1000     env steps per run; the first 1000 are random warm-up
-    --backbones mlp,gru,gnn,transformer     morph rows (each backbone's "default" preset)
+    --backbones mlp,gru,gnn,transformer     morph rows (each backbone's "default" preset; the mlp
+                                            without its critic LayerNorm: SB3's network)
     --sb3 / --no-sb3                        the Stable-Baselines3 row (skipped, with a message,
                                             when stable-baselines3 is not installed)
     --arms 4,8                              extra morph `mlp` rows with K arms stepped together
@@ -185,6 +186,8 @@ def morph_train_config(
             f"matmul_precision={case.precision}",
             f"compile={str(case.compile).lower()}",
         ),
+        # SB3's network: the mlp's critic without the LayerNorm of its default preset.
+        backbone_overrides=("critic_layer_norm=false",) if case.backbone == "mlp" else (),
     )
 
 

@@ -7,7 +7,7 @@ the networks except for their ``.trunk`` (fine-tuning). One update on a :class:`
 * critic target ``y = r + gamma * (1 - terminated) * (min_j Q'_j(s', a') - alpha_b log pi(a'|s'))``
   with ``a' ~ pi(.|s')``: a time-limit step (``truncated``) still bootstraps, a success
   (``terminated``) does not;
-* critic loss ``L(Q_1(s, a), y) + L(Q_2(s, a), y)`` with ``L`` Huber (default) or MSE, one Adam
+* critic loss ``L(Q_1(s, a), y) + L(Q_2(s, a), y)`` with ``L`` MSE (default) or Huber, one Adam
   over both critics;
 * actor loss ``mean(alpha_b log pi(a~|s) - min_j Q_j(s, a~))`` with ``a~ ~ pi(.|s)``
   (reparameterised); gradients are taken w.r.t. the actor's parameters only;
@@ -490,7 +490,10 @@ class SACAgent:
                 f"{self.backbone_name!r}"
             )
         mine = _config_dict(self.backbone_config)
-        if state.get("backbone_config") != mine:
+        saved_config = state.get("backbone_config")
+        if self.backbone_config is not None:
+            saved_config = _saved_backbone_config(saved_config, type(self.backbone_config))
+        if saved_config != mine:
             raise ValueError(
                 f"state has backbone config {state.get('backbone_config')}; this agent has {mine}"
             )
@@ -519,7 +522,7 @@ class SACAgent:
         """
         bb = resolve_backbone(state["backbone"] if backbone is None else backbone)
         config_cls = type(bb.presets["default"])
-        saved_config = state["backbone_config"]
+        saved_config = _saved_backbone_config(state.get("backbone_config"), config_cls)
         backbone_config = config_cls(**saved_config) if saved_config is not None else None
         agent = cls(
             bb,
@@ -616,3 +619,13 @@ def _derive_seeds(seed: int | None) -> tuple[int | None, int | None]:
         raise ValueError(f"seed must be an int >= 0 or None; got {seed!r}")
     words = np.random.SeedSequence(seed).generate_state(2, dtype=np.uint64)
     return int(words[0] >> np.uint64(1)), int(words[1] >> np.uint64(1))
+
+
+def _saved_backbone_config(saved: dict[str, Any] | None, config_cls: type) -> dict[str, Any] | None:
+    """A checkpoint's backbone config, brought up to date: checkpoints written before
+    ``critic_layer_norm`` existed (it is now True by default) had critics without LayerNorm."""
+    if saved is None or "critic_layer_norm" in saved:
+        return saved
+    if "critic_layer_norm" not in {f.name for f in dataclasses.fields(config_cls)}:
+        return saved
+    return {**saved, "critic_layer_norm": False}

@@ -31,8 +31,7 @@ MATMUL_PRECISIONS: tuple[str, ...] = ("highest", "high", "medium")
 
 @dataclass(frozen=True)
 class SACConfig:
-    """Soft Actor-Critic hyper-parameters (defaults follow Haarnoja et al. 2018 / CleanRL, except
-    the Huber critic loss)."""
+    """Soft Actor-Critic hyper-parameters (defaults follow Haarnoja et al. 2018 / CleanRL)."""
 
     gamma: float = 0.99
     """Discount factor, in ``[0, 1)``."""
@@ -81,14 +80,14 @@ class SACConfig:
     target_update_interval: int = 1
     """Gradient updates between two Polyak updates of the target critics."""
 
-    critic_loss: CriticLoss = "huber"
-    """Regression loss of each critic on its TD target: ``"huber"`` (``F.huber_loss`` with
-    :attr:`huber_delta`: quadratic within ``delta`` of the target, linear beyond, so one
-    transition's gradient is at most ``delta`` however far its target jumps) or ``"mse"`` (squared
-    error, as in Haarnoja et al. and SB3). Huber is the default because of the task's +250 success
-    bonus: with MSE the first bonuses to enter the buffer blow the critic loss up (0.05 -> 1-4) and
-    the success rate collapses; with Huber it does not (``mlp`` on ``env4``, seed 0: 4 % vs 74 % at
-    50k steps; ``docs/learning.md``)."""
+    critic_loss: CriticLoss = "mse"
+    """Regression loss of each critic on its TD target: ``"mse"`` (squared error, as in Haarnoja
+    et al. and SB3) or ``"huber"`` (``F.huber_loss`` with :attr:`huber_delta`: quadratic within
+    ``delta`` of the target, linear beyond, so one transition's gradient is at most ``delta``
+    however far its target jumps). With plain critics, Huber kept the +250 success bonus from
+    collapsing learning (``mlp`` on ``env4``, seed 0: 60.5 % vs 0-4 % at 50-60k steps); the
+    LayerNorm critics of the default presets (``critic_layer_norm``) did better with MSE (91.5 %),
+    and worse with Huber (``docs/learning.md``)."""
 
     huber_delta: float = 1.0
     """Where the Huber loss turns from quadratic to linear, in units of Q."""

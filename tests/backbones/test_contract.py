@@ -37,8 +37,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gnn-sum": ("gnn", {"q_aggregate": "sum"}),
     "transformer-sum": ("transformer", {"q_aggregate": "sum"}),
     "transformer-learned": ("transformer", {"position": "learned"}),
-    "mlp-layernorm": ("mlp", {"critic_layer_norm": True}),
-    "gru-layernorm": ("gru", {"critic_layer_norm": True}),
+    "mlp-plain-critic": ("mlp", {"critic_layer_norm": False}),
+    "gru-plain-critic": ("gru", {"critic_layer_norm": False}),
 }
 
 CASES = [pytest.param(name, {}, id=name) for name in BACKBONES] + [

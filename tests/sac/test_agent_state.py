@@ -137,3 +137,16 @@ def test_incompatible_states_are_refused_with_clear_errors():
         SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(alpha_mode="fixed")).load_state_dict(state)
     with pytest.raises(ValueError, match="num_groups"):
         SACAgent(LinkMLPBackbone, SPEC, num_groups=3).load_state_dict(state)
+
+
+def test_checkpoint_from_before_critic_layer_norm_loads_as_a_plain_critic():
+    from morph.backbones import get_backbone
+
+    mlp = get_backbone("mlp")
+    plain = dataclasses.replace(mlp.presets["tiny"], critic_layer_norm=False)
+    agent = SACAgent(mlp, SPEC, plain, SACConfig(), num_groups=1)
+    state = _through_bytes(agent.state_dict())
+    del state["backbone_config"]["critic_layer_norm"]  # as written before the field existed
+    rebuilt = SACAgent.from_state_dict(state)
+    assert rebuilt.backbone_config.critic_layer_norm is False
+    _assert_same_agents(agent, rebuilt)

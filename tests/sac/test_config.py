@@ -15,7 +15,7 @@ def test_defaults_are_the_documented_ones():
     assert cfg.actor_lr == cfg.critic_lr == cfg.alpha_lr == 3e-4
     assert cfg.alpha_mode == "auto-shared"
     assert cfg.target_entropy_per_joint == -1.0
-    assert (cfg.critic_loss, cfg.huber_delta) == ("huber", 1.0)
+    assert (cfg.critic_loss, cfg.huber_delta) == ("mse", 1.0)
     assert isinstance(cfg.learning_starts, int) and isinstance(cfg.buffer_size, int)
 
 
