@@ -45,9 +45,9 @@ stages:
         args: {finetune: full}
 sizes:
   full: {}
-  # The committed example of docs/results/ (sized for a 2-core CPU with 2 workers, about 1.5 h):
-  # gru and mlp at their CPU-sized default presets, 3 seeds instead of 10, 20k arm-steps of
-  # pretraining instead of 1M and 10k of fine-tuning instead of 500k, evaluation every 2.5k steps.
+  # The committed example of docs/results/ (sized for a 2-core CPU with 2 workers, about 70 min):
+  # gru and mlp at their CPU-sized default presets, 3 seeds instead of 10, 24k arm-steps of
+  # pretraining instead of 1M and 12k of fine-tuning instead of 500k, evaluation every 2.5k steps.
   example:
     args:
       preset: default
@@ -56,8 +56,8 @@ sizes:
       backbone: [gru, mlp]
       seed: [0, 1, 2]
     stages:
-      pretrain: {args: {total_steps: 20000}}
-      finetune: {args: {total_steps: 10000}}
+      pretrain: {args: {total_steps: 24000}}
+      finetune: {args: {total_steps: 12000}}
   smoke:
     args:
       preset: tiny
