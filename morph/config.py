@@ -32,7 +32,10 @@ class TrainConfig:
         preset: the backbone's named preset (``default``, ``tiny``, ``paper`` for gru).
         envs: training morphologies: spec strings, or one sampler spec.
         eval_envs: morphologies evaluated periodically and at the end.
-        total_steps: environment steps summed over all arms.
+        total_steps: environment steps summed over all arms. The default, 60k, is the main job's
+            15-30 min budget: the gru default preset trains at about 41 env steps/s on one core
+            of the 2-core build machine (``python -m morph.bench train``), so 60k take about
+            25 min, plus the evaluations.
         seed: seed of everything (envs, networks, buffer sampling, exploration).
         num_envs: arms stepped together (K); 0 means two per training morphology.
         log_every: env steps between two rows of training metrics (losses, alpha, returns).
@@ -54,7 +57,7 @@ class TrainConfig:
     preset: str = "default"
     envs: tuple[str, ...] = ("1-1", "env1")
     eval_envs: tuple[str, ...] = ("1-1", "env1", "env4")
-    total_steps: int = 100_000
+    total_steps: int = 60_000
     seed: int = 0
     num_envs: int = 0
     log_every: int = 1_000
