@@ -21,6 +21,7 @@ Every Markdown file ends with the command that produced it; every figure carries
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as dt
 import re
 import shlex
@@ -394,21 +395,29 @@ def _report_md(rep: _Report) -> str:
     return f"# Report\n\n_{rep.footer}_\n\n## Notes (what was skipped)\n\n{notes}\n\n{body}\n_{rep.footer}_\n"
 
 
+def _relative(path: Path) -> str:
+    """``path`` relative to the working directory when it lies under it (portable provenance)."""
+    with contextlib.suppress(ValueError):
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    return str(path)
+
+
 def _provenance_md(
     rep: _Report, table: RunTable, reps: int, seed: int, threshold: float, paper: Path
 ) -> str:
     import morph
+    from morph.provenance import git_commit
 
     lines = [
         "# Provenance",
         "",
         f"- command: `{rep.command}`",
         f"- date (UTC): {rep.date}",
-        f"- morph version: {morph.__version__}",
+        f"- morph version: {morph.__version__}, commit {git_commit()}",
         f"- runs directory: {table.root}",
         f"- bootstrap: {reps} replications, numpy global seed {seed}",
         f"- sample-complexity threshold: {threshold}",
-        f"- paper numbers: {paper}",
+        f"- paper numbers: {_relative(paper)}",
         "",
         "## Input runs",
         "",

@@ -68,6 +68,7 @@ from morph.backbones import BACKBONES
 from morph.bench.backbones import bench_case
 from morph.config import TrainConfig
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
+from morph.provenance import git_commit
 from morph.sac.config import MATMUL_PRECISIONS, SACConfig
 from morph.sac.timing import SectionTimer
 
@@ -361,17 +362,7 @@ def machine_info() -> dict[str, Any]:
             if line.startswith("model name"):
                 model = line.split(":", 1)[1].strip()
                 break
-    commit = "unknown"
-    with contextlib.suppress(OSError, subprocess.SubprocessError):
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            cwd=Path(__file__).resolve().parent,
-        )
-        if out.returncode == 0:
-            commit = out.stdout.strip()
+    commit = git_commit()
     flags = ""
     with contextlib.suppress(OSError):
         text = Path("/proc/cpuinfo").read_text()

@@ -145,7 +145,9 @@ class SACConfig:
                 f"log_std_min must be < log_std_max; got {self.log_std_min} >= {self.log_std_max}"
             )
         if self.critic_loss not in CRITIC_LOSSES:
-            raise ValueError(f"critic_loss must be one of {CRITIC_LOSSES}; got {self.critic_loss!r}")
+            raise ValueError(
+                f"critic_loss must be one of {CRITIC_LOSSES}; got {self.critic_loss!r}"
+            )
         _check_real("huber_delta", self.huber_delta)
         if not self.huber_delta > 0.0:
             raise ValueError(f"huber_delta must be > 0; got {self.huber_delta}")
