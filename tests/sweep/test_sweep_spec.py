@@ -315,6 +315,7 @@ EXPECTED_COUNTS = {
     "c_sample_complexity.yaml": (9, 10 * 9),
     "d_domain_randomisation.yaml": (6, 5 * 6),
     "e_backbones.yaml": (4 * 23, 4 * 200),
+    "f_learning_env4.yaml": (4, 4 * 3),
 }
 
 
@@ -324,7 +325,8 @@ def test_baselines_expand_at_both_sizes(name: str) -> None:
     full = load_sweep(BASELINES / name, size="full")
     assert (len(smoke.runs), len(full.runs)) == EXPECTED_COUNTS[name]
     assert all(r.args["preset"] == "tiny" and int(r.args["total_steps"]) <= 500 for r in smoke.runs)
-    preset = "default" if name == "e_backbones.yaml" else "paper"  # only gru has a paper preset
+    # only gru has a paper preset
+    preset = "default" if name in ("e_backbones.yaml", "f_learning_env4.yaml") else "paper"
     assert all(r.args["final_eval_episodes"] == "200" for r in full.runs)
     assert {r.args["preset"] for r in full.runs} == {preset}
     assert all("--no-progress" in r.command_args(Path("/r")) for r in full.runs)

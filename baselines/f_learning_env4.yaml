@@ -1,0 +1,39 @@
+# The learning check of the SAC core (not a figure of the paper): every backbone from scratch on
+# env4 (3 links of L, no noise) at its CPU-sized default preset, evaluated on 200 episodes every
+# 5k arm-steps, so that `python -m analysis.report` gives the env steps (and the wall time in
+# metrics.csv) to 90 % success. The paper's figure to beat: 95 % on the 3-link arm trained alone.
+experiment: f_learning_env4
+description: each backbone from scratch on env4 at its default preset; env steps to 90 % success
+program: morph.train
+resources: {cpus: 1, gpus: 0}
+args:
+  preset: default
+  envs: [env4]
+  eval_envs: [env4]
+  eval_every: 5000
+  eval_episodes: 200
+  final_eval_episodes: 200
+  no_progress: true
+tags: {target: env4}
+grid:
+  backbone: [gru, mlp, gnn, transformer]
+  seed: [0, 1, 2]
+stages:
+  - name: scratch
+    args: {total_steps: 150000}
+sizes:
+  full: {}
+  # mlp and gru, one seed: about 20 min (mlp) and 45 min (gru) on one core of a 2-core CPU.
+  quick:
+    grid: {backbone: [mlp, gru], seed: [0]}
+    stages: {scratch: {args: {total_steps: 90000}}}
+  smoke:
+    args:
+      preset: tiny
+      total_steps: 300
+      eval_every: 100
+      eval_episodes: 2
+      final_eval_episodes: 2
+      set: {sac.learning_starts: 100}
+    grid:
+      seed: [0]
