@@ -3,7 +3,9 @@
 Run ``python -m morph.bench.backbones`` (or ``python -m morph.bench backbones``)::
 
     --cases gru:default gru:paper mlp:default ...   backbone:preset pairs (default: every
-                                                    backbone's "default" and gru's "paper")
+                                                    backbone's "default" and gru's "paper"),
+                                                    optionally with config overrides:
+                                                    mlp:default:critic_layer_norm=false
     --batch 256 --links 4                           batch size and links per arm (all arms full)
     --repeats 7 --iters 20 --warmup 5               timing: median and min over repeats of the
                                                     mean of iters forward+backward passes
@@ -22,6 +24,7 @@ import statistics
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from torch import nn
@@ -29,6 +32,7 @@ from torch.nn.utils.rnn import pack_padded_sequence
 
 from morph.backbones import BACKBONES, BackboneSpec, count_parameters, get_backbone, get_preset
 from morph.backbones.gru import MaskedGRU
+from morph.config import apply_overrides
 from morph.layout import GLOBAL_DIM, TOKEN_DIM
 
 
@@ -92,19 +96,29 @@ def _step(module: nn.Module, inputs: Sequence[torch.Tensor]) -> Callable[[], Non
     return step
 
 
+def parse_case(case: str) -> tuple[str, Any, Any]:
+    """``backbone:preset[:FIELD=VALUE,...]`` -> ``(name, backbone class, config)``; the overrides
+    are type-checked like ``--set backbone.FIELD=VALUE`` of ``morph.train``."""
+    name, _, rest = case.partition(":")
+    preset, _, overrides = rest.partition(":")
+    backbone = get_backbone(name)
+    config = get_preset(name, preset or "default")
+    if overrides:
+        config = apply_overrides(config, overrides.split(","), f"{name} config")
+    return name, backbone, config
+
+
 def bench_case(
     case: str, batch: int, links: int, repeats: int, iters: int, warmup: int
 ) -> CaseResult:
-    """Parameter counts and fwd+bwd times of one ``backbone:preset`` case."""
-    name, _, preset = case.partition(":")
-    backbone = get_backbone(name)
-    config = get_preset(name, preset or "default")
+    """Parameter counts and fwd+bwd times of one ``backbone:preset[:FIELD=V,...]`` case."""
+    name, backbone, config = parse_case(case)
     spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=links)
     torch.manual_seed(0)
     actor, critic = backbone.build_actor(spec, config), backbone.build_critic(spec, config)
     tokens, mask, globals_, actions = _batch(batch, links, seed=0)
     return CaseResult(
-        case=f"{name}:{preset or 'default'}",
+        case=case if case.count(":") >= 1 else f"{name}:default",
         actor_params=count_parameters(actor),
         critic_params=count_parameters(critic),
         actor_ms=_time_ms(_step(actor, (tokens, mask, globals_)), repeats, iters, warmup),
@@ -194,7 +208,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="morph.bench backbones", description=__doc__.split("\n")[0]
     )
-    parser.add_argument("--cases", nargs="+", default=None, metavar="BACKBONE:PRESET")
+    parser.add_argument("--cases", nargs="+", default=None, metavar="BACKBONE:PRESET[:F=V,...]")
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--links", type=int, default=4)
     parser.add_argument("--repeats", type=int, default=7)
@@ -210,8 +224,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--threads and --warmup must be >= 0")
     try:
         for case in args.cases or []:
-            name, _, preset = case.partition(":")
-            get_preset(name, preset or "default")
+            parse_case(case)
     except ValueError as err:
         parser.error(str(err))
     if args.threads:

@@ -81,6 +81,9 @@ BATCH_SIZE: int = 256
 SB3_NET: tuple[int, ...] = (256, 256)
 """Hidden layers of SB3's actor and critics: those of morph's ``mlp`` default preset."""
 
+MLP_AS_SB3: tuple[str, ...] = ("critic_layer_norm=false",)
+"""Overrides that make morph's ``mlp`` default preset SB3's network (plain critics)."""
+
 LOOP_SECTIONS: tuple[str, ...] = ("env", "act", "buffer add", "buffer sample")
 """Trainer-loop calls timed by the benchmark (wrapped from outside the loop)."""
 
@@ -188,7 +191,7 @@ def morph_train_config(
             f"compile={str(case.compile).lower()}",
         ),
         # SB3's network: the mlp's critic without the LayerNorm of its default preset.
-        backbone_overrides=("critic_layer_norm=false",) if case.backbone == "mlp" else (),
+        backbone_overrides=MLP_AS_SB3 if case.backbone == "mlp" else (),
     )
 
 
@@ -346,7 +349,8 @@ def run_sb3(steps: int, learning_starts: int, seed: int, device: str) -> dict:
 def floor_ms(backbone: str, n_links: int, repeats: int = 5) -> dict[str, float]:
     """Bare fwd+bwd ms (median) of the row's networks at batch 256: actor, critic, and
     ``actor + 2 * critic``."""
-    result = bench_case(f"{backbone}:default", BATCH_SIZE, n_links, repeats, iters=10, warmup=3)
+    case = f"{backbone}:default" + (":" + ",".join(MLP_AS_SB3) if backbone == "mlp" else "")
+    result = bench_case(case, BATCH_SIZE, n_links, repeats, iters=10, warmup=3)  # the row's nets
     actor, critic = result.actor_ms[0], result.critic_ms[0]
     return {"actor": actor, "critic": critic, "total": actor + 2.0 * critic}
 
