@@ -93,6 +93,17 @@ def _tag(tags: Mapping[str, object], key: str, default: str | None) -> str | Non
     return default if value is None or value == "" else str(value)
 
 
+def _under_root(path: object, root: Path) -> object:
+    """``path`` relative to ``root`` when it lies under it (a sweep passes absolute checkpoint
+    paths; tables show them as the run ids they belong to), else unchanged."""
+    if not isinstance(path, str) or not path:
+        return path
+    try:
+        return Path(path).resolve().relative_to(root.resolve()).as_posix()
+    except (OSError, ValueError):
+        return path
+
+
 def load_runs(
     root: str | Path,
     *,
@@ -130,7 +141,7 @@ def load_runs(
         if not isinstance(tags, dict):
             tags = {}
         finished = (run_dir / DONE_FILE).exists()
-        init_from = config.get("init_from")
+        init_from = _under_root(config.get("init_from"), root)
         row: dict[str, object] = {
             "run": run,
             "run_dir": str(run_dir),

@@ -206,3 +206,35 @@ def test_model_labels_become_safe_file_names(tmp_path: Path, make_run) -> None:
     table = pd.read_csv(out / "success_table_d_train_gru-paper.csv")
     assert table.columns.tolist() == ["condition", "env1", "env2"]
     assert (out / "success_heatmap_d_train.png").stat().st_size > 1000
+
+
+def test_init_from_under_the_root_is_shown_relative(tmp_path: Path, make_run) -> None:
+    from analysis.load import load_runs
+
+    root = tmp_path / "runs"
+    pre = make_run(
+        root, experiment="a", stage="pretrain", condition="train-4", backbone="gru", seed=0
+    )
+    ckpt = str((pre / "checkpoint.pt").resolve())
+    make_run(
+        root,
+        experiment="a",
+        stage="finetune",
+        condition="p4",
+        backbone="gru",
+        seed=0,
+        init_from=ckpt,
+    )
+    make_run(
+        root,
+        experiment="a",
+        stage="finetune",
+        condition="ext",
+        backbone="gru",
+        seed=1,
+        init_from="/elsewhere/ckpt.pt",
+    )
+    runs = load_runs(root).runs
+    shown = dict(zip(runs["condition"], runs["init_from"], strict=True))
+    assert shown["p4"] == "a/pretrain/gru-train-4-s0/checkpoint.pt"
+    assert shown["ext"] == "/elsewhere/ckpt.pt"
