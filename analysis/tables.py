@@ -67,6 +67,20 @@ COMPARISON_COLUMNS: tuple[str, ...] = (
 """Columns of :func:`paper_comparison`."""
 
 
+def canonical_env(name: object) -> object:
+    """One name per arm, so that ``1-1`` (a spec as typed) and ``1.0-1.0`` (the label a run
+    wrote) match: :attr:`morph.morphology.Morphology.label` of the parsed spec; a name that is not
+    a spec (a sampler, a typo) stays as it is."""
+    from morph.morphology import parse_spec
+
+    if not isinstance(name, str):
+        return name
+    try:
+        return parse_spec(name).label
+    except ValueError:
+        return name
+
+
 def paper_comparison(
     paper: pd.DataFrame, final: pd.DataFrame, sample: pd.DataFrame
 ) -> pd.DataFrame:
@@ -96,7 +110,7 @@ def paper_comparison(
                 (final["experiment"] == p["experiment"])
                 & (final["stage"] == p["stage"])
                 & (final["condition"] == p["condition"])
-                & (final["morphology"] == p["eval_env"])
+                & (final["morphology"].map(canonical_env) == canonical_env(p["eval_env"]))
             ]
             ours = [
                 {
@@ -113,7 +127,7 @@ def paper_comparison(
                 (sample["experiment"] == p["experiment"])
                 & (sample["stage"] == p["stage"])
                 & (sample["condition"] == p["condition"])
-                & (sample["target"] == p["eval_env"])
+                & (sample["target"].map(canonical_env) == canonical_env(p["eval_env"]))
             ]
             ours = [
                 {

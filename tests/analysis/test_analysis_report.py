@@ -29,7 +29,7 @@ def runs_root(tmp_path: Path, make_run, crossing_curve) -> Path:
                 condition="train-2+4",
                 backbone=backbone,
                 seed=seed,
-                evals={"1-1": 0.9, "env1": 0.9, "env4": 0.4 + 0.01 * seed},
+                evals={"1.0-1.0": 0.9, "env1": 0.9, "env4": 0.4 + 0.01 * seed},  # labels as written
             )
             for cond, first in (("scratch", 800), ("pretrained-2+4", 300)):
                 make_run(
@@ -125,6 +125,12 @@ def test_report_writes_figures_tables_and_provenance(runs_root: Path, tmp_path: 
         & (comparison["backbone"] == "gru")
     ].iloc[0]
     assert (zero_shot["paper"], zero_shot["ours"]) == (41.0, pytest.approx(41.0))
+    two_link = comparison[
+        (comparison["condition"] == "train-2+4")
+        & (comparison["eval_env"] == "1-1")  # the paper table's spelling of the run's 1.0-1.0
+        & (comparison["backbone"] == "gru")
+    ].iloc[0]
+    assert (two_link["paper"], two_link["ours"]) == (89.0, pytest.approx(90.0))
     not_run = comparison[comparison["experiment"] == "c_sample_complexity"]
     assert not not_run.empty and not_run["ours"].isna().all()  # experiment not run: kept, empty
     dr_table = pd.read_csv(out / "success_table_d_domain_randomisation_train_gru.csv").set_index(
@@ -238,3 +244,12 @@ def test_init_from_under_the_root_is_shown_relative(tmp_path: Path, make_run) ->
     shown = dict(zip(runs["condition"], runs["init_from"], strict=True))
     assert shown["p4"] == "a/pretrain/gru-train-4-s0/checkpoint.pt"
     assert shown["ext"] == "/elsewhere/ckpt.pt"
+
+
+def test_canonical_env_matches_a_spec_and_the_label_a_run_writes() -> None:
+    from analysis.tables import canonical_env
+
+    assert canonical_env("1-1") == canonical_env("1.0-1.0") == "1.0-1.0"
+    assert canonical_env("env4") == "env4"
+    assert canonical_env("1-1-1") == "env4"  # the paper preset of three links of L
+    assert canonical_env("random:n=2-4") == "random:n=2-4"  # not one arm: unchanged
