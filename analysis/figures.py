@@ -93,6 +93,7 @@ def sample_complexity_bars(per_run: pd.DataFrame, experiment: str, threshold: fl
     )
     grid.set_axis_labels("", f"env steps to {100 * threshold:.0f} % success")
     grid.set_titles("{col_name}")
+    grid.tick_params(axis="x", labelrotation=20)  # condition names such as pretrained-2+4 are long
     grid.figure.suptitle(
         f"{experiment}: sample complexity (median, IQR); runs that never got there count as their length",
         y=1.03,
