@@ -186,7 +186,9 @@ def aggregate_intervals(
         subfigure_width=3.4,
         row_height=0.8,
         max_ticks=3,
+        xlabel_y_coordinate=-0.25 - 0.3 / max(len(point), 1),  # below the ticks for few rows
     )
+    fig.subplots_adjust(wspace=0.3)  # the panels' edge tick labels would touch
     return fig
 
 
