@@ -93,13 +93,13 @@ def _tag(tags: Mapping[str, object], key: str, default: str | None) -> str | Non
     return default if value is None or value == "" else str(value)
 
 
-def _under_root(path: object, root: Path) -> object:
-    """``path`` relative to ``root`` when it lies under it (a sweep passes absolute checkpoint
-    paths; tables show them as the run ids they belong to), else unchanged."""
-    if not isinstance(path, str) or not path:
+def relative_to(path: object, base: Path) -> object:
+    """``path`` relative to ``base`` (POSIX separators) when it lies under it, else unchanged:
+    portable tables and provenance (a sweep passes absolute checkpoint paths)."""
+    if not isinstance(path, str | Path) or not str(path):
         return path
     try:
-        return Path(path).resolve().relative_to(root.resolve()).as_posix()
+        return Path(path).resolve().relative_to(Path(base).resolve()).as_posix()
     except (OSError, ValueError):
         return path
 
@@ -141,7 +141,7 @@ def load_runs(
         if not isinstance(tags, dict):
             tags = {}
         finished = (run_dir / DONE_FILE).exists()
-        init_from = _under_root(config.get("init_from"), root)
+        init_from = relative_to(config.get("init_from"), root)
         row: dict[str, object] = {
             "run": run,
             "run_dir": str(run_dir),

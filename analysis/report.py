@@ -21,7 +21,6 @@ Every Markdown file ends with the command that produced it; every figure carries
 from __future__ import annotations
 
 import argparse
-import contextlib
 import datetime as dt
 import re
 import shlex
@@ -33,7 +32,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import aggregate, stats, tables
-from analysis.load import RunTable, load_runs
+from analysis.load import RunTable, load_runs, relative_to
 
 PROFILE_TAUS: int = 21
 """Thresholds of the performance profiles: ``np.linspace(0, 1, PROFILE_TAUS)``."""
@@ -395,13 +394,6 @@ def _report_md(rep: _Report) -> str:
     return f"# Report\n\n_{rep.footer}_\n\n## Notes (what was skipped)\n\n{notes}\n\n{body}\n_{rep.footer}_\n"
 
 
-def _relative(path: Path) -> str:
-    """``path`` relative to the working directory when it lies under it (portable provenance)."""
-    with contextlib.suppress(ValueError):
-        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
-    return str(path)
-
-
 def _provenance_md(
     rep: _Report, table: RunTable, reps: int, seed: int, threshold: float, paper: Path
 ) -> str:
@@ -417,7 +409,7 @@ def _provenance_md(
         f"- runs directory: {table.root}",
         f"- bootstrap: {reps} replications, numpy global seed {seed}",
         f"- sample-complexity threshold: {threshold}",
-        f"- paper numbers: {_relative(paper)}",
+        f"- paper numbers: {relative_to(paper, Path.cwd())}",
         "",
         "## Input runs",
         "",

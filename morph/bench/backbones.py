@@ -118,7 +118,7 @@ def bench_case(
     actor, critic = backbone.build_actor(spec, config), backbone.build_critic(spec, config)
     tokens, mask, globals_, actions = _batch(batch, links, seed=0)
     return CaseResult(
-        case=case if case.count(":") >= 1 else f"{name}:default",
+        case=case if ":" in case else f"{name}:default",
         actor_params=count_parameters(actor),
         critic_params=count_parameters(critic),
         actor_ms=_time_ms(_step(actor, (tokens, mask, globals_)), repeats, iters, warmup),
