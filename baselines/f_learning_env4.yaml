@@ -27,6 +27,11 @@ sizes:
   quick:
     grid: {backbone: [mlp, gru], seed: [0]}
     stages: {scratch: {args: {total_steps: 90000}}}
+  # gnn and transformer, one seed, 60k steps: about 2 h each on one core of a 2-core CPU
+  # (8-12 env steps/s); the two run side by side with --workers 2.
+  quick-graph-attention:
+    grid: {backbone: [gnn, transformer], seed: [0]}
+    stages: {scratch: {args: {total_steps: 60000}}}
   smoke:
     args:
       preset: tiny

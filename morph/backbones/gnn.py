@@ -53,9 +53,14 @@ class GNNConfig:
     """Hidden layers of the output MLPs (actor per node; critic on the pooled state or per node)."""
     q_aggregate: str = "mean"
     """``"mean"``: mean-pool node states, then an MLP to Q; ``"sum"``: per-node Q values, summed."""
+    critic_layer_norm: bool = True
+    """``LayerNorm`` after every hidden ``Linear`` of the critic's Q MLP (see
+    :attr:`morph.backbones.mlp.MLPConfig.critic_layer_norm` for why it is on by default)."""
 
     def __post_init__(self) -> None:
         check_positive(hidden=self.hidden, rounds=self.rounds)
+        if not isinstance(self.critic_layer_norm, bool):
+            raise ValueError(f"critic_layer_norm must be a bool; got {self.critic_layer_norm!r}")
         if isinstance(self.head_layers, bool) or not isinstance(self.head_layers, int):
             raise ValueError(f"head_layers must be an int >= 0; got {self.head_layers!r}")
         if self.head_layers < 0:
@@ -201,7 +206,13 @@ class GNNCritic(nn.Module):
         self.q_aggregate = config.q_aggregate
         in_dim = spec.token_dim + spec.global_dim + POSITION_DIM + 1
         self.trunk = ChainEncoder(in_dim, config.hidden, config.rounds)
-        self.head = make_mlp(config.hidden, config.hidden, config.head_layers, 1)
+        self.head = make_mlp(
+            config.hidden,
+            config.hidden,
+            config.head_layers,
+            1,
+            layer_norm=config.critic_layer_norm,
+        )
 
     def forward(
         self,

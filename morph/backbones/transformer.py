@@ -64,6 +64,10 @@ class TransformerConfig:
     """Hidden layers (width ``d_model``) of the critic's Q MLP."""
     q_aggregate: str = "mean"
     """``"mean"``: mean-pool link outputs, then an MLP to Q; ``"sum"``: per-link Q values, summed."""
+    critic_layer_norm: bool = True
+    """``LayerNorm`` after every hidden ``Linear`` of the critic's Q MLP (see
+    :attr:`morph.backbones.mlp.MLPConfig.critic_layer_norm` for why it is on by default; the
+    encoder itself is pre-norm with a final ``LayerNorm``)."""
 
     def __post_init__(self) -> None:
         check_positive(d_model=self.d_model, layers=self.layers, heads=self.heads, ff=self.ff)
@@ -79,6 +83,8 @@ class TransformerConfig:
             raise ValueError(f"head_layers must be an int >= 0; got {self.head_layers!r}")
         if self.q_aggregate not in Q_AGGREGATES:
             raise ValueError(f"q_aggregate must be one of {Q_AGGREGATES}; got {self.q_aggregate!r}")
+        if not isinstance(self.critic_layer_norm, bool):
+            raise ValueError(f"critic_layer_norm must be a bool; got {self.critic_layer_norm!r}")
 
 
 class LinkEncoder(nn.Module):
@@ -154,7 +160,13 @@ class TransformerCritic(nn.Module):
         self.spec = spec
         self.q_aggregate = config.q_aggregate
         self.trunk = LinkEncoder(spec.token_dim + spec.global_dim + 1, config)
-        self.head = make_mlp(config.d_model, config.d_model, config.head_layers, 1)
+        self.head = make_mlp(
+            config.d_model,
+            config.d_model,
+            config.head_layers,
+            1,
+            layer_norm=config.critic_layer_norm,
+        )
 
     def forward(
         self,

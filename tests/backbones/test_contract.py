@@ -39,6 +39,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "transformer-learned": ("transformer", {"position": "learned"}),
     "mlp-plain-critic": ("mlp", {"critic_layer_norm": False}),
     "gru-plain-critic": ("gru", {"critic_layer_norm": False}),
+    "gnn-plain-critic": ("gnn", {"critic_layer_norm": False}),
+    "transformer-plain-critic": ("transformer", {"critic_layer_norm": False}),
 }
 
 CASES = [pytest.param(name, {}, id=name) for name in BACKBONES] + [
