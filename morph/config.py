@@ -40,6 +40,8 @@ class TrainConfig:
         num_envs: arms stepped together (K); 0 means two per training morphology.
         log_every: env steps between two rows of training metrics (losses, alpha, returns).
         eval_every: env steps between periodic evaluations (0: only at the end).
+        eval_at_start: also evaluate before the first step, with ``eval_episodes`` episodes: the
+            step-0 point of a learning curve; for a fine-tune run, its zero-shot success.
         eval_episodes: episodes per morphology in periodic evaluations.
         final_eval_episodes: episodes per morphology in the final evaluation.
         checkpoint_every: env steps between checkpoints.
@@ -62,6 +64,7 @@ class TrainConfig:
     num_envs: int = 0
     log_every: int = 1_000
     eval_every: int = 10_000
+    eval_at_start: bool = False
     eval_episodes: int = 50
     final_eval_episodes: int = 200
     checkpoint_every: int = 10_000
@@ -85,6 +88,8 @@ class TrainConfig:
             raise ValueError(f"finetune must be one of {FINETUNE_MODES}; got {self.finetune!r}")
         if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
             raise ValueError(f"device must be 'cpu' or 'cuda[:N]'; got {self.device!r}")
+        if not isinstance(self.eval_at_start, bool):
+            raise ValueError(f"eval_at_start must be a bool; got {self.eval_at_start!r}")
         if self.eval_episodes <= 0 or self.final_eval_episodes <= 0:
             raise ValueError("eval_episodes and final_eval_episodes must be positive")
         if not 0 <= self.n_max <= MAX_LINKS:

@@ -94,6 +94,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="env steps between rows of training metrics",
     )
     p.add_argument("--eval-every", type=int, default=d.eval_every)
+    p.add_argument(
+        "--eval-at-start",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also evaluate at step 0 (default: on with --init-from, where it is the zero-shot "
+        "point of the fine-tune curve; off otherwise)",
+    )
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     p.add_argument("--final-eval-episodes", type=int, default=d.final_eval_episodes)
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
@@ -158,6 +165,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     init_from = args.init_from
     if init_from is not None and Path(init_from).is_dir():
         init_from = str(Path(init_from) / CHECKPOINT_FILE)
+    eval_at_start = args.eval_at_start if args.eval_at_start is not None else init_from is not None
     return TrainConfig(
         backbone=args.backbone,
         preset=args.preset,
@@ -168,6 +176,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         num_envs=args.num_envs,
         log_every=args.log_every,
         eval_every=args.eval_every,
+        eval_at_start=eval_at_start,
         eval_episodes=args.eval_episodes,
         final_eval_episodes=args.final_eval_episodes,
         checkpoint_every=args.checkpoint_every,
@@ -334,13 +343,17 @@ class Trainer:
             flush=True,
         )
         writer = MetricsWriter(metrics_path)
+        latest_success = float("nan")
+        if cfg.eval_at_start and self.step == 0:
+            results = self._evaluate(cfg.eval_episodes)
+            latest_success = float(np.mean([r.success_rate for r in results]))
+            writer.write(0, self.wall_time, _eval_rows(results))
         k = self.layout.num_envs
         next_log = _next_multiple(self.step, cfg.log_every)
         next_eval = _next_multiple(self.step, cfg.eval_every)
         next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
         ep_stats = self.ep_stats
         stats = None
-        latest_success = float("nan")
         bar = tqdm(
             total=cfg.total_steps,
             initial=self.step,

@@ -159,6 +159,55 @@ def test_fine_tune_from_checkpoint(tmp_path: Path) -> None:
             assert counts["actor_trainable"] < counts["actor"]
 
 
+def _eval_at(run_dir: Path, step: int) -> dict[tuple[str, str], float]:
+    return {
+        (r["morphology"], r["metric"]): float(r["value"])
+        for r in _metric_rows(run_dir)
+        if r["metric"] in ("success_rate", "mean_return") and int(r["step"]) == step
+    }
+
+
+def test_fine_tune_curve_starts_with_the_zero_shot_point(tmp_path: Path) -> None:
+    pre = tmp_path / "pre"
+    assert _train(tmp_path, "--backbone", "gru", "--envs", "1-1", "--eval-envs", "env4",
+                  "--total-steps", "200", "--run-dir", str(pre)) == 0  # fmt: skip
+    ft = tmp_path / "ft"
+    assert _train(tmp_path, "--backbone", "gru", "--envs", "env4", "--eval-envs", "env4,1-1",
+                  "--total-steps", "200", "--eval-episodes", "3", "--init-from", str(pre),
+                  "--run-dir", str(ft)) == 0  # fmt: skip
+    assert json.loads((ft / CONFIG_FILE).read_text())["eval_at_start"] is True
+    # Step 0 is the checkpoint evaluated as it is: what morph.evaluate gives on the same episodes.
+    zero_shot = tmp_path / "zero-shot.csv"
+    assert evaluate.main([str(pre / CHECKPOINT_FILE), "--envs", "env4,1-1", "--episodes", "3",
+                          "--out", str(zero_shot)]) == 0  # fmt: skip
+    with zero_shot.open(newline="") as f:
+        expected = {
+            (r["morphology"], metric): float(r[metric])
+            for r in csv.DictReader(f)
+            for metric in ("success_rate", "mean_return")
+        }
+    assert len(expected) == 4
+    assert _eval_at(ft, 0) == pytest.approx(expected, rel=1e-5)
+
+
+def test_eval_at_start_changes_nothing_else(tmp_path: Path) -> None:
+    runs = {}
+    for flag in ("--eval-at-start", "--no-eval-at-start"):
+        runs[flag] = tmp_path / flag
+        assert _train(tmp_path, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4",
+                      "--total-steps", "300", flag, "--run-dir", str(runs[flag])) == 0  # fmt: skip
+    with_start, without = (_metric_rows(runs[f]) for f in ("--eval-at-start", "--no-eval-at-start"))
+    step0 = [r for r in with_start if r["step"] == "0"]
+    assert {r["metric"] for r in step0} == {"success_rate", "mean_return"}
+    assert not [r for r in without if r["step"] == "0"]
+    # The training itself (losses, alpha, returns) is the same: the step-0 evaluation draws
+    # nothing from the training RNGs.
+    strip = [(r["step"], r["morphology"], r["metric"], r["value"])
+             for r in with_start if r["step"] != "0" and r["metric"] != "env_steps_per_s"]  # fmt: skip
+    assert strip == [(r["step"], r["morphology"], r["metric"], r["value"])
+                     for r in without if r["metric"] != "env_steps_per_s"]  # fmt: skip
+
+
 def test_refuses_to_overwrite_a_run(tmp_path: Path, capsys) -> None:
     run = tmp_path / "run"
     args = ["--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4", "--total-steps", "100",
