@@ -395,7 +395,9 @@ class Trainer:
                     ep_stats.clear()
                     next_log = _next_multiple(self.step, cfg.log_every)
                     bar.set_postfix(steps_s=f"{rate:.0f}", success=f"{latest_success:.2f}")
-                if cfg.eval_every and self.step >= next_eval:
+                # A periodic evaluation due at the last step is left to the final one (one row per
+                # step and arm, from the final evaluation's episodes).
+                if cfg.eval_every and next_eval <= self.step < cfg.total_steps:
                     results = self._evaluate(cfg.eval_episodes)
                     latest_success = float(np.mean([r.success_rate for r in results]))
                     writer.write(self.step, self.wall_time, _eval_rows(results))

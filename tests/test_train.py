@@ -208,6 +208,16 @@ def test_eval_at_start_changes_nothing_else(tmp_path: Path) -> None:
                      for r in without if r["metric"] != "env_steps_per_s"]  # fmt: skip
 
 
+def test_one_evaluation_per_step_when_the_last_periodic_one_is_due_at_the_end(
+    tmp_path: Path,
+) -> None:
+    run = tmp_path / "run"
+    assert _train(tmp_path, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4,1-1",
+                  "--total-steps", "400", "--run-dir", str(run)) == 0  # fmt: skip
+    keys = [(r["step"], r["morphology"]) for r in _metric_rows(run) if r["metric"] == "success_rate"]
+    assert sorted(keys) == sorted({(s, m) for s in ("200", "400") for m in ("env4", "1.0-1.0")})
+
+
 def test_refuses_to_overwrite_a_run(tmp_path: Path, capsys) -> None:
     run = tmp_path / "run"
     args = ["--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4", "--total-steps", "100",

@@ -1,0 +1,41 @@
+"""The backbone registry: lazy ``"module:Class"`` entries, names without imports."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from morph.backbones import BACKBONES, BackboneRegistry, get_backbone
+from morph.backbones.mlp import MLPBackbone
+
+
+def test_path_entries_resolve_to_the_class_once() -> None:
+    registry = BackboneRegistry({"mlp": "morph.backbones.mlp:MLPBackbone"})
+    assert list(registry) == ["mlp"] and len(registry) == 1
+    assert registry["mlp"] is MLPBackbone
+    assert registry["mlp"] is registry["mlp"]
+    registry["again"] = MLPBackbone  # a class is an entry too
+    assert registry["again"] is MLPBackbone
+    del registry["again"]
+    assert "again" not in registry
+    with pytest.raises(KeyError):
+        registry["again"]
+
+
+def test_every_registered_entry_resolves_to_a_backbone_named_as_registered() -> None:
+    for name in BACKBONES:
+        assert get_backbone(name).name == name
+
+
+def test_a_gru_run_does_not_import_torch_geometric() -> None:
+    code = (
+        "import sys, morph.train\n"
+        "from morph.backbones import get_backbone\n"
+        "get_backbone('gru'); get_backbone('mlp'); get_backbone('transformer')\n"
+        "assert 'torch_geometric' not in sys.modules, 'torch_geometric imported'\n"
+        "get_backbone('gnn')\n"
+        "assert 'torch_geometric' in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
