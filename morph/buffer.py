@@ -290,16 +290,34 @@ class ReplayBuffer:
             "generator": self._generator.get_state(),
         }
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict` exactly (same sizes required)."""
+    def load_state_dict(self, state: dict[str, Any], *, grow: bool = False) -> None:
+        """Restore :meth:`state_dict` exactly (same sizes required).
+
+        Args:
+            state: what :meth:`state_dict` returned.
+            grow: also accept the state of a smaller buffer that never overwrote a transition
+                (``total_added <= capacity``): it then sits in this larger one exactly as it would
+                had this one been filled from the start (same rows, pointer and sampling).
+        """
         for key in ("capacity", "n_max", "token_dim", "global_dim"):
+            if key == "capacity" and grow and state[key] < self.capacity:
+                if int(state["total_added"]) > state[key]:
+                    raise ValueError(
+                        f"cannot grow a replay buffer that has overwritten transitions (capacity "
+                        f"{state[key]}, {state['total_added']} added) into capacity {self.capacity}"
+                    )
+                continue
             if state[key] != getattr(self, key):
                 raise ValueError(
                     f"replay state has {key}={state[key]}; this buffer has {getattr(self, key)}"
                 )
-        self._ptr = int(state["ptr"])
-        self._full = bool(state["full"])
         self.total_added = int(state["total_added"])
+        if state["capacity"] == self.capacity:
+            self._ptr = int(state["ptr"])
+            self._full = bool(state["full"])
+        else:  # grown: nothing was overwritten, so the rows are 0 .. total_added - 1
+            self._ptr = self.total_added % self.capacity
+            self._full = self.total_added >= self.capacity
         size = len(self)
         for name, t in self._storage.items():
             saved = state["storage"][name]

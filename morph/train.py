@@ -70,7 +70,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--envs", default=",".join(d.envs), help="training morphologies: specs or one sampler"
     )
     p.add_argument("--eval-envs", default=",".join(d.eval_envs), help="evaluation morphologies")
-    p.add_argument("--total-steps", type=int, default=d.total_steps, help="env steps over all arms")
+    p.add_argument(
+        "--total-steps",
+        type=int,
+        default=None,
+        help=f"env steps over all arms (default {d.total_steps}); with --resume, a larger value "
+        "than the run's extends it, even once it has finished",
+    )
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument(
         "--run-dir", type=Path, default=None, help="default: runs/<backbone>-s<seed>-<time>"
@@ -171,7 +177,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         preset=args.preset,
         envs=split_specs(args.envs),
         eval_envs=split_specs(args.eval_envs),
-        total_steps=args.total_steps,
+        total_steps=args.total_steps if args.total_steps is not None else TrainConfig.total_steps,
         seed=args.seed,
         num_envs=args.num_envs,
         log_every=args.log_every,
@@ -299,7 +305,8 @@ class Trainer:
         )
         self.agent.load_state_dict(ckpt["agent"])
         if ckpt["buffer"] is not None:
-            self.buffer.load_state_dict(ckpt["buffer"])
+            # grow: a run extended past its end (--resume --total-steps) has a larger buffer
+            self.buffer.load_state_dict(ckpt["buffer"], grow=True)
         self.obs = self.env.load_state_dict(ckpt["env"])
         restore_rng_state(ckpt["rng"], self.np_rng)
         self.step = int(ckpt["step"])
@@ -477,6 +484,35 @@ def _default_run_dir(config: TrainConfig) -> Path:
     return Path("runs") / f"{config.backbone}-s{config.seed}-{stamp}"
 
 
+def _extend(
+    run_dir: Path, config: TrainConfig, saved: dict[str, Any], total_steps: int
+) -> TrainConfig:
+    """The config of ``run_dir`` with a larger ``total_steps``, written back to its config.json.
+
+    The continuation is the run it would have been with that budget from the start: the
+    evaluations draw nothing from the training RNGs, and the replay buffer, which a run sizes to
+    ``min(sac.buffer_size, total_steps)``, grows without reordering. What differs: the old final
+    evaluation's rows stay in ``metrics.csv`` at the old last step.
+    """
+    if total_steps < config.total_steps:
+        raise ValueError(
+            f"--total-steps {total_steps} is below the run's {config.total_steps}: a run can be "
+            "extended, not shortened"
+        )
+    extended = dataclasses.replace(config, total_steps=total_steps)
+    atomic_write_json(
+        run_dir / CONFIG_FILE,
+        {
+            **saved,
+            **extended.to_json(),
+            "extended_from": [*saved.get("extended_from", []), config.total_steps],
+        },
+    )
+    (run_dir / DONE_FILE).unlink(missing_ok=True)
+    print(f"morph.train: extending {run_dir} from {config.total_steps} to {total_steps} steps")
+    return extended
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m morph.train``."""
     parser = build_parser()
@@ -490,11 +526,13 @@ def main(argv: list[str] | None = None) -> int:
             saved = read_json(args.run_dir / CONFIG_FILE)
             names = set(TrainConfig.__dataclass_fields__)
             config = TrainConfig.from_json({k: v for k, v in saved.items() if k in names})
+            if not (args.run_dir / CHECKPOINT_FILE).exists():
+                raise ValueError(f"{args.run_dir} has no {CHECKPOINT_FILE} to resume from")
+            if args.total_steps is not None and args.total_steps != config.total_steps:
+                config = _extend(args.run_dir, config, saved, args.total_steps)
             if (args.run_dir / DONE_FILE).exists():
                 print(f"{args.run_dir} has already finished ({DONE_FILE} exists)")
                 return 0
-            if not (args.run_dir / CHECKPOINT_FILE).exists():
-                raise ValueError(f"{args.run_dir} has no {CHECKPOINT_FILE} to resume from")
         else:
             config = config_from_args(args)
             if args.run_dir is not None and (args.run_dir / CONFIG_FILE).exists():

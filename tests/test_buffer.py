@@ -133,6 +133,39 @@ def test_sampling_is_reproducible_and_resumable():
     assert _stored_ids(a) == _stored_ids(resumed)
 
 
+def test_a_full_buffer_that_never_wrapped_grows_into_a_larger_one_exactly():
+    small = ReplayBuffer(40, N_MAX, TOKEN_DIM, GLOBAL_DIM, seed=5)
+    large = ReplayBuffer(70, N_MAX, TOKEN_DIM, GLOBAL_DIM, seed=5)
+    for buf in (small, large):
+        _add(buf, 0, 40)  # exactly fills the small one
+        buf.sample(8)
+    grown = ReplayBuffer(70, N_MAX, TOKEN_DIM, GLOBAL_DIM, seed=0)
+    grown.load_state_dict(small.state_dict(), grow=True)
+    # Now it is the buffer that was large from the start: same rows, sampling, pointer.
+    for buf in (grown, large):
+        _add(buf, 40, 20)
+    assert _stored_ids(grown) == _stored_ids(large) == list(range(60))
+    for x, y in zip(grown.sample(32), large.sample(32), strict=True):
+        assert torch.equal(x, y)
+    for buf in (grown, large):
+        _add(buf, 60, 15)  # both wrap
+    assert _stored_ids(grown) == _stored_ids(large)
+    assert len(grown) == len(large) == 70
+
+
+def test_growing_refuses_a_buffer_that_overwrote_transitions():
+    small = ReplayBuffer(40, N_MAX, TOKEN_DIM, GLOBAL_DIM, seed=5)
+    _add(small, 0, 41)
+    with pytest.raises(ValueError, match="overwritten"):
+        ReplayBuffer(70, N_MAX, TOKEN_DIM, GLOBAL_DIM).load_state_dict(
+            small.state_dict(), grow=True
+        )
+    with pytest.raises(ValueError, match="capacity"):  # and growing is asked for, not assumed
+        ReplayBuffer(70, N_MAX, TOKEN_DIM, GLOBAL_DIM).load_state_dict(
+            ReplayBuffer(40, N_MAX, TOKEN_DIM, GLOBAL_DIM).state_dict()
+        )
+
+
 def test_state_only_holds_the_filled_part():
     buf = ReplayBuffer(1000, N_MAX, TOKEN_DIM, GLOBAL_DIM, seed=0)
     _add(buf, 0, 3)

@@ -214,8 +214,32 @@ def test_one_evaluation_per_step_when_the_last_periodic_one_is_due_at_the_end(
     run = tmp_path / "run"
     assert _train(tmp_path, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4,1-1",
                   "--total-steps", "400", "--run-dir", str(run)) == 0  # fmt: skip
-    keys = [(r["step"], r["morphology"]) for r in _metric_rows(run) if r["metric"] == "success_rate"]
+    keys = [
+        (r["step"], r["morphology"]) for r in _metric_rows(run) if r["metric"] == "success_rate"
+    ]
     assert sorted(keys) == sorted({(s, m) for s in ("200", "400") for m in ("env4", "1.0-1.0")})
+
+
+def test_a_finished_run_extended_is_the_longer_run(tmp_path: Path, capsys) -> None:
+    common = ["--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4"]
+    direct, extended = tmp_path / "direct", tmp_path / "extended"
+    assert _train(tmp_path, *common, "--total-steps", "400", "--run-dir", str(direct)) == 0
+    assert _train(tmp_path, *common, "--total-steps", "200", "--run-dir", str(extended)) == 0
+    assert (extended / DONE_FILE).exists()
+    assert _train(tmp_path, "--resume", "--total-steps", "400", "--run-dir", str(extended)) == 0
+    assert "extending" in capsys.readouterr().out
+    config = json.loads((extended / CONFIG_FILE).read_text())
+    assert config["total_steps"] == 400 and config["extended_from"] == [200]
+    assert json.loads((extended / DONE_FILE).read_text())["step"] == 400
+
+    def rows(run: Path) -> list[tuple[str, str, str, str]]:
+        return [(r["step"], r["morphology"], r["metric"], r["value"])
+                for r in _metric_rows(run) if r["metric"] != "env_steps_per_s"]  # fmt: skip
+
+    # Losses, alpha, returns and evaluations: row for row those of the run that was 400 long.
+    assert rows(extended) == rows(direct)
+    assert _train(tmp_path, "--resume", "--total-steps", "300", "--run-dir", str(extended)) == 2
+    assert "extended, not shortened" in capsys.readouterr().err
 
 
 def test_refuses_to_overwrite_a_run(tmp_path: Path, capsys) -> None:
