@@ -325,11 +325,15 @@ class Trainer:
             return np.where(obs.mask, actions, 0.0).astype(np.float32)  # [K, N_max]
         return self.agent.act_np(obs, deterministic=False)
 
-    def _evaluate(self, episodes: int) -> list[EvalResult]:
+    def _evaluate(self, writer: MetricsWriter, episodes: int) -> list[EvalResult]:
+        """Evaluate the deterministic policy and write its rows at the current step."""
+
         def policy(o: VecObs) -> np.ndarray:
             return self.agent.act_np(o, deterministic=True)
 
-        return evaluate_policy(policy, self.layout.eval, episodes, self.layout.n_max)
+        results = evaluate_policy(policy, self.layout.eval, episodes, self.layout.n_max)
+        writer.write(self.step, self.wall_time, _eval_rows(results))
+        return results
 
     def run(self, resume: bool = False) -> list[EvalResult]:
         """Train to ``total_steps``, evaluate, write ``eval.csv`` and ``done.json``."""
@@ -352,9 +356,8 @@ class Trainer:
         writer = MetricsWriter(metrics_path)
         latest_success = float("nan")
         if cfg.eval_at_start and self.step == 0:
-            results = self._evaluate(cfg.eval_episodes)
+            results = self._evaluate(writer, cfg.eval_episodes)
             latest_success = float(np.mean([r.success_rate for r in results]))
-            writer.write(0, self.wall_time, _eval_rows(results))
         k = self.layout.num_envs
         next_log = _next_multiple(self.step, cfg.log_every)
         next_eval = _next_multiple(self.step, cfg.eval_every)
@@ -405,9 +408,8 @@ class Trainer:
                 # A periodic evaluation due at the last step is left to the final one (one row per
                 # step and arm, from the final evaluation's episodes).
                 if cfg.eval_every and next_eval <= self.step < cfg.total_steps:
-                    results = self._evaluate(cfg.eval_episodes)
+                    results = self._evaluate(writer, cfg.eval_episodes)
                     latest_success = float(np.mean([r.success_rate for r in results]))
-                    writer.write(self.step, self.wall_time, _eval_rows(results))
                     bar.set_postfix(success=f"{latest_success:.2f}")
                     next_eval = _next_multiple(self.step, cfg.eval_every)
                 if self.step >= next_ckpt:
@@ -416,8 +418,7 @@ class Trainer:
                     next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
             bar.close()
             self.obs = obs
-            results = self._evaluate(cfg.final_eval_episodes)
-            writer.write(self.step, self.wall_time, _eval_rows(results))
+            results = self._evaluate(writer, cfg.final_eval_episodes)
             write_eval_csv(self.run_dir / EVAL_FILE, [r.as_row() for r in results])
             self.save()
             atomic_write_json(
