@@ -31,8 +31,11 @@ morph the time per env step split into env, act, buffer add, buffer sample and t
 sections (critic, actor, temperature, target update, rest of the update), beside a floor: the bare
 forward+backward time of the same networks at the same batch (actor fwd+bwd + 2 x critic fwd+bwd,
 :func:`morph.bench.backbones.bench_case`), and the wall time of the first update (which includes
-``torch.compile``'s compilation in ``--compile`` rows). The load average is printed before, after
-each run and at the end: the 2-core build machine is shared, so compare rows of one invocation.
+``torch.compile``'s compilation in ``--compile`` rows). Per backbone, the GEMM floor of one update
+(:func:`update_gemm_floor_ms`, :mod:`morph.bench.gemm`: its matrix products alone, timed in float32,
+in bfloat16 and each in its faster dtype) and the update time that 3x SB3's env steps/s would leave.
+The load average is printed before, after each run and at the end: the 2-core build machine is
+shared, so compare rows of one invocation.
 
 ``--scaling`` adds env steps/s per backbone for one arm of N = 2, 4, 8, 16 links
 (:data:`SCALING_LINKS`) and for K = 4 arms drawn from 1, 2 or 4 distinct morphologies
@@ -65,7 +68,9 @@ import numpy as np
 import torch
 
 from morph.backbones import BACKBONES
-from morph.bench.backbones import bench_case
+from morph.backbones.base import BackboneSpec
+from morph.bench.backbones import bench_case, parse_case
+from morph.bench.gemm import gemm_floor_ms, record_gemms
 from morph.config import TrainConfig
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
 from morph.provenance import git_commit
@@ -355,6 +360,23 @@ def floor_ms(backbone: str, n_links: int, repeats: int = 5) -> dict[str, float]:
     return {"actor": actor, "critic": critic, "total": actor + 2.0 * critic}
 
 
+def update_gemm_floor_ms(backbone: str, n_links: int) -> dict[str, float]:
+    """The GEMM floor (:mod:`morph.bench.gemm`) of one eager SAC update of the row's networks, at
+    batch 256 of full ``n_links``-link arms: ``{"float32": ms, "bfloat16": ms, "calls": n,
+    "gflop": g}``."""
+    from morph.sac.agent import SACAgent
+    from morph.sac.benchmark import synthetic_batch
+
+    case = f"{backbone}:default" + (":" + ",".join(MLP_AS_SB3) if backbone == "mlp" else "")
+    _, _, config = parse_case(case)
+    spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=n_links)
+    agent = SACAgent(backbone, spec, config, SACConfig(batch_size=BATCH_SIZE), seed=0)
+    batch = synthetic_batch(BATCH_SIZE, n_links)
+    full = torch.ones_like(batch.mask)  # [B, N] every link real, as on env4
+    batch = batch._replace(mask=full, group=torch.zeros_like(batch.group))
+    return gemm_floor_ms(record_gemms(lambda: agent.update(batch)))
+
+
 # --------------------------------------------------------------------------- machine
 
 
@@ -421,6 +443,7 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
     rows = []
     sb3 = _median([r["steps_per_s"] for r in runs.get("sb3 mlp", [])]) if args.sb3 else None
     floors: dict[str, dict[str, float]] = {}
+    gemm_floors: dict[str, dict[str, float]] = {}
     for case in cases:
         results = runs[case.label]
         row: dict[str, Any] = {
@@ -443,9 +466,11 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
             if args.device == "cpu":  # bench_case builds on the CPU: no floor for other devices
                 if case.backbone not in floors:
                     floors[case.backbone] = floor_ms(case.backbone, n_links=3)
+                    gemm_floors[case.backbone] = update_gemm_floor_ms(case.backbone, n_links=3)
                 row["floor_ms"] = floors[case.backbone]
+                row["gemm_floor_ms"] = gemm_floors[case.backbone]
         rows.append(row)
-    return {"rows": rows, "load_average": loads}
+    return {"rows": rows, "load_average": loads, "sb3_steps_per_s": sb3}
 
 
 def print_throughput(result: dict[str, Any]) -> None:
@@ -478,6 +503,41 @@ def print_throughput(result: dict[str, Any]) -> None:
         f = r["floor_ms"]
         print(
             f"  {r['backbone']:<12} actor {f['actor']:.2f}  critic {f['critic']:.2f}  floor {f['total']:.2f}"
+        )
+    print_gemm_floor(result)
+
+
+def print_gemm_floor(result: dict[str, Any]) -> None:
+    """The GEMM floor of one update per backbone, and what 3x SB3's env steps/s would leave."""
+    rows = [r for r in result["rows"] if "gemm_floor_ms" in r]
+    if not rows:
+        return
+    print(
+        "\nGEMM floor of one eager update (its matrix products alone, each timed in isolation; "
+        "morph.bench.gemm):"
+    )
+    print(
+        f"{'backbone':<14}{'GEMMs':>8}{'GFLOP':>8}{'float32 ms':>12}{'bfloat16 ms':>13}"
+        f"{'best of both ms':>17}"
+    )
+    seen = set()
+    for r in rows:
+        if r["backbone"] in seen:
+            continue
+        seen.add(r["backbone"])
+        g = r["gemm_floor_ms"]
+        print(
+            f"{r['backbone']:<14}{g['calls']:>8.0f}{g['gflop']:>8.3f}{g['float32']:>12.2f}"
+            f"{g['bfloat16']:>13.2f}{g['best']:>17.2f}"
+        )
+    sb3 = result.get("sb3_steps_per_s")
+    base = next((r for r in rows if r["case"] == "morph mlp K=1"), None)
+    if sb3 and base is not None:
+        loop = sum(base["ms_per_step"][k] for k in (*LOOP_SECTIONS, "loop other"))
+        budget = 1e3 / (3.0 * sb3) - loop
+        print(
+            f"3x SB3 ({3.0 * sb3:.1f} env steps/s) leaves {budget:.2f} ms per update after the "
+            f"mlp row's {loop:.2f} ms of env, act, buffer and loop"
         )
 
 

@@ -217,6 +217,7 @@ def test_tiny_train_benchmark(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert dispatcher.main(argv) == 0
     printed = capsys.readouterr().out
     assert "env steps/s" in printed and "floor" in printed and "load average" in printed
+    assert "GEMM floor of one eager update" in printed
     result = json.loads(out.read_text())
     assert result["machine"]["cpu_count"] >= 1 and result["machine"]["git_commit"]
     rows = {r["case"]: r for r in result["throughput"]["rows"]}
@@ -227,6 +228,8 @@ def test_tiny_train_benchmark(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     for name in ("morph mlp K=1", "morph mlp K=2"):
         row = rows[name]
         assert row["steps_per_s"] > 0 and row["floor_ms"]["total"] > 0
+        gemm = row["gemm_floor_ms"]
+        assert gemm["calls"] > 0 and 0 < gemm["best"] <= min(gemm["float32"], gemm["bfloat16"])
         parts = row["ms_per_step"]
         assert set(parts) >= {*train_bench.LOOP_SECTIONS, *train_bench.UPDATE_SECTIONS}
         assert all(parts[k] > 0 for k in ("env", "buffer sample", "critic", "actor"))
@@ -236,6 +239,7 @@ def test_tiny_train_benchmark(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     if train_bench.sb3_available():
         assert rows["sb3 mlp"]["timed_steps"] == 33 and rows["sb3 mlp"]["ratio_to_sb3"] == 1.0
         assert rows["morph mlp K=1"]["ratio_to_sb3"] > 0
+        assert "3x SB3" in printed
 
 
 def test_tiny_scaling_and_memory(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
