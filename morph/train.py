@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+import shutil
 import sys
 import time
 from collections import defaultdict
@@ -115,6 +117,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--device", default=d.device, help="cpu or cuda")
     p.add_argument(
+        "--compile",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="torch.compile the SAC update (sac.compile); default: auto, on for backbones that "
+        f"gain from it (gru) in CPU runs of at least {AUTO_COMPILE_MIN_STEPS} steps when a C++ "
+        "compiler is found, off otherwise",
+    )
+    p.add_argument(
         "--n-max",
         type=int,
         default=d.n_max,
@@ -162,6 +172,18 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         (sac_over if scope == "sac" else bb_over).append(rest)
     if args.updates_per_step is not None:
         sac_over.append(f"updates_per_step={args.updates_per_step}")
+    explicit = [o for o in sac_over if o.partition("=")[0].strip() == "compile"]
+    if args.compile is not None:
+        if explicit:
+            raise ValueError(
+                f"--compile/--no-compile and --set sac.{explicit[0]}: give one of them"
+            )
+        sac_over.append(f"compile={str(args.compile).lower()}")
+    elif not explicit:
+        total_steps = args.total_steps if args.total_steps is not None else TrainConfig.total_steps
+        if auto_compile(args.backbone, total_steps, args.device):
+            # Recorded in the run's config, so that a resumed or extended run keeps the decision.
+            sac_over.append("compile=true")
     tags = []
     for item in args.tags:
         key, eq, value = item.partition("=")
@@ -194,6 +216,41 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         backbone_overrides=tuple(bb_over),
         tags=tuple(sorted(tags)),
         n_max=args.n_max,
+    )
+
+
+AUTO_COMPILE_MIN_STEPS: int = 20_000
+"""Shortest run that ``--compile`` auto compiles. Compiling the gru update takes about 50 s with an
+empty inductor cache (2-3 s with a warm one) and saves about a quarter of each update, 5-6 ms at
+20-40 updates/s on the 2-core build machine: it pays for itself after about 10k steps."""
+
+
+def cxx_compiler() -> str | None:
+    """The C++ compiler torch.compile's CPU backend would use (``$CXX``, else ``g++``, ``c++`` or
+    ``clang++`` on the PATH), or None."""
+    names = [os.environ["CXX"]] if os.environ.get("CXX") else ["g++", "c++", "clang++"]
+    for name in names:
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def auto_compile(backbone: str, total_steps: int, device: str) -> bool:
+    """Whether a run compiles its update when neither ``--compile`` nor ``--no-compile`` (nor
+    ``--set sac.compile=...``) is given: for a backbone whose class sets ``compile_by_default``,
+    on the CPU (where the gain was measured), for runs of at least :data:`AUTO_COMPILE_MIN_STEPS`
+    steps, on Linux or macOS with a C++ compiler (:func:`cxx_compiler`)."""
+    try:
+        by_default = bool(getattr(get_backbone(backbone), "compile_by_default", False))
+    except ValueError:
+        return False  # an unknown backbone: the Trainer reports it
+    return (
+        by_default
+        and device == "cpu"
+        and total_steps >= AUTO_COMPILE_MIN_STEPS
+        and sys.platform in ("linux", "darwin")
+        and cxx_compiler() is not None
     )
 
 
@@ -353,6 +410,12 @@ class Trainer:
             f"n_max={self.layout.n_max} run_dir={self.run_dir}",
             flush=True,
         )
+        if self.sac_config.compile:
+            print(
+                "morph.train: the SAC update is compiled with torch.compile (--no-compile turns "
+                "it off); the first update takes up to a minute",
+                flush=True,
+            )
         writer = MetricsWriter(metrics_path)
         latest_success = float("nan")
         if cfg.eval_at_start and self.step == 0:

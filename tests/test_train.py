@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
 from morph import evaluate, train
 from morph.backbones import BACKBONES
@@ -314,3 +315,66 @@ def test_resume_of_a_finished_run_is_a_no_op(tmp_path: Path, capsys) -> None:
                   "--total-steps", "100", "--run-dir", str(run)) == 0  # fmt: skip
     assert train.main(["--resume", "--run-dir", str(run)]) == 0
     assert "already finished" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------- --compile auto
+
+
+def _sac_overrides(*argv: str) -> tuple[str, ...]:
+    return train.config_from_args(train.build_parser().parse_args(list(argv))).sac_overrides
+
+
+@pytest.fixture
+def with_compiler(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(train, "cxx_compiler", lambda: "/usr/bin/g++")
+    monkeypatch.setattr(train.sys, "platform", "linux")
+
+
+def test_auto_compile_decides_by_backbone_length_and_device(with_compiler) -> None:
+    long = str(train.AUTO_COMPILE_MIN_STEPS)
+    short = str(train.AUTO_COMPILE_MIN_STEPS - 1)
+    assert "compile=true" in _sac_overrides("--backbone", "gru", "--total-steps", long)
+    assert "compile=true" in _sac_overrides("--backbone", "gru")  # the default job is long
+    assert _sac_overrides("--backbone", "gru", "--total-steps", short) == ()
+    assert _sac_overrides("--backbone", "mlp", "--total-steps", long) == ()  # no measured gain
+    assert _sac_overrides("--backbone", "gru", "--total-steps", long, "--device", "cuda") == ()
+    assert train.auto_compile("no-such-backbone", 10**6, "cpu") is False
+
+
+def test_auto_compile_needs_a_compiler(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(train, "cxx_compiler", lambda: None)
+    assert _sac_overrides("--backbone", "gru") == ()
+
+
+def test_explicit_compile_choices_win(with_compiler, capsys) -> None:
+    assert _sac_overrides("--backbone", "gru", "--no-compile") == ("compile=false",)
+    assert _sac_overrides("--backbone", "mlp", "--compile") == ("compile=true",)
+    assert _sac_overrides("--backbone", "gru", "--set", "sac.compile=false") == ("compile=false",)
+    with pytest.raises(ValueError, match="give one of them"):
+        _sac_overrides("--backbone", "gru", "--compile", "--set", "sac.compile=true")
+
+
+def test_cxx_compiler_follows_the_environment(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    fake = tmp_path / "my-cxx"
+    fake.write_text("#!/bin/sh\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CXX", str(fake))
+    assert train.cxx_compiler() == str(fake)
+    monkeypatch.setenv("CXX", str(tmp_path / "missing"))
+    assert train.cxx_compiler() is None
+
+
+def test_a_resumed_run_keeps_its_compile_decision(
+    tmp_path: Path, with_compiler, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """The auto decision is written into config.json's overrides, which --resume rebuilds from:
+    a run extended past a changed threshold still compiles."""
+    monkeypatch.setattr(torch, "compile", lambda fn, **_: fn)  # the decision, not inductor
+    monkeypatch.setattr(train, "AUTO_COMPILE_MIN_STEPS", 200)
+    run = tmp_path / "run"
+    assert _train(tmp_path, "--backbone", "gru", "--total-steps", "200", "--run-dir", str(run)) == 0
+    assert "compile=true" in json.loads((run / CONFIG_FILE).read_text())["sac_overrides"]
+    assert "update is compiled" in capsys.readouterr().out
+    monkeypatch.setattr(train, "AUTO_COMPILE_MIN_STEPS", 10**9)
+    assert _train(tmp_path, "--resume", "--total-steps", "300", "--run-dir", str(run)) == 0
+    assert "update is compiled" in capsys.readouterr().out

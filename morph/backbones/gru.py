@@ -223,6 +223,10 @@ class GRUBackbone:
 
     name: ClassVar[str] = "gru"
     Config: ClassVar[type] = GRUConfig
+    compile_by_default: ClassVar[bool] = True
+    """``torch.compile`` of the update pays here: -26 % per update on the 2-core CPU build machine
+    (``docs/benchmarks.md``), for a one-off compilation of under a minute; ``morph.train``
+    compiles runs of at least :data:`morph.train.AUTO_COMPILE_MIN_STEPS` steps on the CPU."""
     presets: ClassVar[dict[str, GRUConfig]] = {
         # CPU-friendly: hidden 32 (not 64) halves the two recurrences, which dominate the actor.
         "default": GRUConfig(gru_hidden=32, mlp_hidden=256, mlp_layers=2),

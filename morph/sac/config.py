@@ -109,8 +109,10 @@ class SACConfig:
     first update. Measured on the 2-core CPU build machine (``docs/benchmarks.md``, "Training
     throughput"): gru -26 % per update, mlp -1 % (-16 % with ``matmul_precision="medium"``),
     transformer none; compiling takes 24-48 s with an empty inductor cache, 2-3 s with a warm one.
-    Off by default: tests and short runs would pay the compilation, and the gnn (whose node count
-    follows the batch's link counts) would recompile. Worth it for 15-30 min gru or mlp runs."""
+    Off by default here, where tests and short runs would pay the compilation and the gnn (whose
+    node count follows the batch's link counts) would recompile; ``morph.train`` turns it on for
+    long CPU runs of backbones that gain from it (``--compile`` auto: the gru), and records the
+    choice in the run's config so that a resumed run keeps it."""
 
     def __post_init__(self) -> None:
         _check_real("gamma", self.gamma)
