@@ -352,11 +352,11 @@ def run_sb3(steps: int, learning_starts: int, seed: int, device: str) -> dict:
 
 
 def floor_ms(backbone: str, n_links: int, repeats: int = 5) -> dict[str, float]:
-    """Bare fwd+bwd ms (median) of the row's networks at batch 256: actor, critic, and
-    ``actor + 2 * critic``."""
+    """Bare fwd+bwd ms of the row's networks at batch 256: actor, critic, and ``actor + 2 *
+    critic``; the best of ``repeats`` (a floor: other processes only ever slow a repeat down)."""
     case = f"{backbone}:default" + (":" + ",".join(MLP_AS_SB3) if backbone == "mlp" else "")
     result = bench_case(case, BATCH_SIZE, n_links, repeats, iters=10, warmup=3)  # the row's nets
-    actor, critic = result.actor_ms[0], result.critic_ms[0]
+    actor, critic = result.actor_ms[1], result.critic_ms[1]  # (median, min): the min
     return {"actor": actor, "critic": critic, "total": actor + 2.0 * critic}
 
 
