@@ -391,10 +391,12 @@ def machine_info() -> dict[str, Any]:
     commit = git_commit()
     flags = ""
     with contextlib.suppress(OSError):
-        text = Path("/proc/cpuinfo").read_text()
-        flags = " ".join(
-            f for f in ("amx_bf16", "avx512_bf16", "avx512f") if f" {f}" in text or f"\t{f}" in text
+        line = next(
+            (ln for ln in Path("/proc/cpuinfo").read_text().splitlines() if ln.startswith("flags")),
+            "",
         )
+        present = set(line.partition(":")[2].split())
+        flags = " ".join(f for f in ("amx_bf16", "avx512_bf16", "avx512f", "avx2") if f in present)
     return {
         "cpu": model,
         "cpu_count": os.cpu_count(),
@@ -784,7 +786,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
     info = machine_info()
     print(
-        f"morph.bench train: {info['cpu']} ({info['cpu_count']} cores; {info['cpu_flags']}), "
+        f"morph.bench train: {info['cpu']} ({info['cpu_count']} cores; {info['cpu_flags'] or 'no avx2'}), "
         f"torch {info['torch']}, {torch.get_num_threads()} threads, device {args.device}, "
         f"commit {info['git_commit']}, {info['date']}, load average {load_average()[0]:.2f}"
     )
