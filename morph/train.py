@@ -163,6 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """Turn parsed arguments into a :class:`TrainConfig` (with clear errors)."""
+    total_steps = args.total_steps if args.total_steps is not None else TrainConfig.total_steps
     sac_over: list[str] = []
     bb_over: list[str] = []
     for item in args.overrides:
@@ -180,7 +181,6 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             )
         sac_over.append(f"compile={str(args.compile).lower()}")
     elif not explicit:
-        total_steps = args.total_steps if args.total_steps is not None else TrainConfig.total_steps
         if auto_compile(args.backbone, total_steps, args.device):
             # Recorded in the run's config, so that a resumed or extended run keeps the decision.
             sac_over.append("compile=true")
@@ -199,7 +199,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         preset=args.preset,
         envs=split_specs(args.envs),
         eval_envs=split_specs(args.eval_envs),
-        total_steps=args.total_steps if args.total_steps is not None else TrainConfig.total_steps,
+        total_steps=total_steps,
         seed=args.seed,
         num_envs=args.num_envs,
         log_every=args.log_every,
@@ -220,9 +220,10 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 
 AUTO_COMPILE_MIN_STEPS: int = 20_000
-"""Shortest run that ``--compile`` auto compiles. Compiling the gru update takes about 50 s with an
-empty inductor cache (2-3 s with a warm one) and saves about a quarter of each update, 5-6 ms at
-20-40 updates/s on the 2-core build machine: it pays for itself after about 10k steps."""
+"""Shortest run that ``--compile`` auto compiles. Compiling the gru update takes 50-120 s with an
+empty inductor cache (3-5 s with a warm one) and saves 16-24 % of each update (5.6 ms on the
+AVX-512 build machine, 7.5 ms on an AVX2-only one; ``docs/benchmarks.md``, runs H and I): it pays
+for itself after about 10k steps, 14k on the slower CPU with the cache empty."""
 
 
 def cxx_compiler() -> str | None:

@@ -224,8 +224,9 @@ class GRUBackbone:
     name: ClassVar[str] = "gru"
     Config: ClassVar[type] = GRUConfig
     compile_by_default: ClassVar[bool] = True
-    """``torch.compile`` of the update pays here: -26 % per update on the 2-core CPU build machine
-    (``docs/benchmarks.md``), for a one-off compilation of under a minute; ``morph.train``
+    """``torch.compile`` of the update pays here: -24 % to -26 % per update on the AVX-512 build
+    machine, -16 % on an AVX2-only CPU (``docs/benchmarks.md``), for a one-off compilation of
+    one to two minutes with an empty inductor cache; ``morph.train``
     compiles runs of at least :data:`morph.train.AUTO_COMPILE_MIN_STEPS` steps on the CPU."""
     presets: ClassVar[dict[str, GRUConfig]] = {
         # CPU-friendly: hidden 32 (not 64) halves the two recurrences, which dominate the actor.

@@ -351,11 +351,16 @@ def run_sb3(steps: int, learning_starts: int, seed: int, device: str) -> dict:
 # --------------------------------------------------------------------------- floor
 
 
+def _row_case(backbone: str) -> str:
+    """The ``morph.bench.backbones`` case of a row's networks: the default preset, and for the mlp
+    SB3's network (:data:`MLP_AS_SB3`)."""
+    return f"{backbone}:default" + (":" + ",".join(MLP_AS_SB3) if backbone == "mlp" else "")
+
+
 def floor_ms(backbone: str, n_links: int, repeats: int = 5) -> dict[str, float]:
     """Bare fwd+bwd ms of the row's networks at batch 256: actor, critic, and ``actor + 2 *
     critic``; the best of ``repeats`` (a floor: other processes only ever slow a repeat down)."""
-    case = f"{backbone}:default" + (":" + ",".join(MLP_AS_SB3) if backbone == "mlp" else "")
-    result = bench_case(case, BATCH_SIZE, n_links, repeats, iters=10, warmup=3)  # the row's nets
+    result = bench_case(_row_case(backbone), BATCH_SIZE, n_links, repeats, iters=10, warmup=3)
     actor, critic = result.actor_ms[1], result.critic_ms[1]  # (median, min): the min
     return {"actor": actor, "critic": critic, "total": actor + 2.0 * critic}
 
@@ -367,8 +372,7 @@ def update_gemm_floor_ms(backbone: str, n_links: int) -> dict[str, float]:
     from morph.sac.agent import SACAgent
     from morph.sac.benchmark import synthetic_batch
 
-    case = f"{backbone}:default" + (":" + ",".join(MLP_AS_SB3) if backbone == "mlp" else "")
-    _, _, config = parse_case(case)
+    _, _, config = parse_case(_row_case(backbone))
     spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=n_links)
     agent = SACAgent(backbone, spec, config, SACConfig(batch_size=BATCH_SIZE), seed=0)
     batch = synthetic_batch(BATCH_SIZE, n_links)
@@ -382,21 +386,17 @@ def update_gemm_floor_ms(backbone: str, n_links: int) -> dict[str, float]:
 
 def machine_info() -> dict[str, Any]:
     """CPU model, cores, versions, date, git commit and load average (recorded with results)."""
-    model = platform.processor() or "unknown"
+    model, flags = platform.processor() or "unknown", "flags unknown"
     with contextlib.suppress(OSError):
+        fields: dict[str, str] = {}  # the first CPU's "key: value" lines
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
+        model = fields.get("model name", model)
+        present = set(fields.get("flags", "").split())
+        wanted = ("amx_bf16", "avx512_bf16", "avx512f", "avx2")
+        flags = " ".join(f for f in wanted if f in present) or "no avx2"
     commit = git_commit()
-    flags = ""
-    with contextlib.suppress(OSError):
-        line = next(
-            (ln for ln in Path("/proc/cpuinfo").read_text().splitlines() if ln.startswith("flags")),
-            "",
-        )
-        present = set(line.partition(":")[2].split())
-        flags = " ".join(f for f in ("amx_bf16", "avx512_bf16", "avx512f", "avx2") if f in present)
     return {
         "cpu": model,
         "cpu_count": os.cpu_count(),
@@ -497,22 +497,22 @@ def print_throughput(result: dict[str, Any]) -> None:
     for r in morph:
         print(f"{r['case']:<30}" + "".join(f"{r['ms_per_step'][k]:>14.3f}" for k in keys))
     print("\nfloor: bare fwd+bwd ms at batch 256, N=3 (actor, critic; floor = actor + 2 x critic)")
-    seen = set()
-    for r in morph:
-        if r["backbone"] in seen or "floor_ms" not in r:
-            continue
-        seen.add(r["backbone"])
-        f = r["floor_ms"]
+    for backbone, f in _per_backbone(morph, "floor_ms").items():
         print(
-            f"  {r['backbone']:<12} actor {f['actor']:.2f}  critic {f['critic']:.2f}  floor {f['total']:.2f}"
+            f"  {backbone:<12} actor {f['actor']:.2f}  critic {f['critic']:.2f}  floor {f['total']:.2f}"
         )
     print_gemm_floor(result)
 
 
+def _per_backbone(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
+    """``row[key]`` of each backbone's rows (one value per backbone), in row order."""
+    return {r["backbone"]: r[key] for r in rows if key in r}
+
+
 def print_gemm_floor(result: dict[str, Any]) -> None:
     """The GEMM floor of one update per backbone, and what 3x SB3's env steps/s would leave."""
-    rows = [r for r in result["rows"] if "gemm_floor_ms" in r]
-    if not rows:
+    floors = _per_backbone(result["rows"], "gemm_floor_ms")
+    if not floors:
         return
     print(
         "\nGEMM floor of one eager update (its matrix products alone, each timed in isolation; "
@@ -522,18 +522,13 @@ def print_gemm_floor(result: dict[str, Any]) -> None:
         f"{'backbone':<14}{'GEMMs':>8}{'GFLOP':>8}{'float32 ms':>12}{'bfloat16 ms':>13}"
         f"{'best of both ms':>17}"
     )
-    seen = set()
-    for r in rows:
-        if r["backbone"] in seen:
-            continue
-        seen.add(r["backbone"])
-        g = r["gemm_floor_ms"]
+    for backbone, g in floors.items():
         print(
-            f"{r['backbone']:<14}{g['calls']:>8.0f}{g['gflop']:>8.3f}{g['float32']:>12.2f}"
+            f"{backbone:<14}{g['calls']:>8.0f}{g['gflop']:>8.3f}{g['float32']:>12.2f}"
             f"{g['bfloat16']:>13.2f}{g['best']:>17.2f}"
         )
     sb3 = result.get("sb3_steps_per_s")
-    base = next((r for r in rows if r["case"] == "morph mlp K=1"), None)
+    base = next((r for r in result["rows"] if r["case"] == "morph mlp K=1"), None)
     if sb3 and base is not None:
         loop = sum(base["ms_per_step"][k] for k in (*LOOP_SECTIONS, "loop other"))
         budget = 1e3 / (3.0 * sb3) - loop
@@ -786,7 +781,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
     info = machine_info()
     print(
-        f"morph.bench train: {info['cpu']} ({info['cpu_count']} cores; {info['cpu_flags'] or 'no avx2'}), "
+        f"morph.bench train: {info['cpu']} ({info['cpu_count']} cores; {info['cpu_flags']}), "
         f"torch {info['torch']}, {torch.get_num_threads()} threads, device {args.device}, "
         f"commit {info['git_commit']}, {info['date']}, load average {load_average()[0]:.2f}"
     )
