@@ -48,7 +48,10 @@ class TrainConfig:
         save_buffer: store the replay buffer in the checkpoint for an exact resume.
         device: ``cpu`` or ``cuda``.
         init_from: checkpoint to initialise the networks from (fine-tuning), or ``None``.
-        finetune: what trains when ``init_from`` is set: ``full``, ``frozen-trunk`` or ``heads``.
+        finetune: what trains when ``init_from`` is set: ``full``, ``frozen-trunk`` or ``heads``
+            (:mod:`morph.sac.agent`).
+        finetune_reset_alpha: start a fine-tune's entropy temperature at ``sac.init_alpha``
+            instead of carrying the pretrained one over.
         sac_overrides: ``FIELD=VALUE`` overrides of the SAC config.
         backbone_overrides: ``FIELD=VALUE`` overrides of the backbone preset.
         tags: free-form labels for sweeps and analysis.
@@ -72,6 +75,7 @@ class TrainConfig:
     device: str = "cpu"
     init_from: str | None = None
     finetune: str = "full"
+    finetune_reset_alpha: bool = False
     sac_overrides: tuple[str, ...] = ()
     backbone_overrides: tuple[str, ...] = ()
     tags: tuple[tuple[str, str], ...] = ()
@@ -88,8 +92,9 @@ class TrainConfig:
             raise ValueError(f"finetune must be one of {FINETUNE_MODES}; got {self.finetune!r}")
         if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
             raise ValueError(f"device must be 'cpu' or 'cuda[:N]'; got {self.device!r}")
-        if not isinstance(self.eval_at_start, bool):
-            raise ValueError(f"eval_at_start must be a bool; got {self.eval_at_start!r}")
+        for name in ("eval_at_start", "finetune_reset_alpha", "save_buffer"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be a bool; got {getattr(self, name)!r}")
         if self.eval_episodes <= 0 or self.final_eval_episodes <= 0:
             raise ValueError("eval_episodes and final_eval_episodes must be positive")
         if not 0 <= self.n_max <= MAX_LINKS:

@@ -85,7 +85,7 @@ def _play_batch(
 ) -> tuple[list[float], list[bool], list[int]]:
     """One episode per arm; arm k is reset with ``seed + k``."""
     k = env.num_envs
-    obs = env.reset(seed=seed)
+    obs = env.reset(episode_seeds=[seed + i for i in range(k)])
     returns = np.zeros(k, dtype=np.float64)
     lengths = np.zeros(k, dtype=np.int64)
     success = np.zeros(k, dtype=bool)

@@ -35,6 +35,7 @@ import torch
 from tqdm import tqdm
 
 import morph
+from morph import seeding
 from morph.backbones import get_backbone
 from morph.backbones.base import BackboneSpec
 from morph.buffer import ReplayBuffer
@@ -131,7 +132,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="largest link count the networks accept (0: from the envs)",
     )
     p.add_argument("--init-from", default=None, help="checkpoint (or run dir) to fine-tune from")
-    p.add_argument("--finetune", default=d.finetune, choices=FINETUNE_MODES)
+    p.add_argument(
+        "--finetune",
+        default=d.finetune,
+        choices=FINETUNE_MODES,
+        help="what a fine-tune trains: everything, all but the actor's trunk (frozen-trunk), or "
+        "only the output layers (heads); a module's trunk is all but its output layer",
+    )
+    p.add_argument(
+        "--finetune-reset-alpha",
+        action="store_true",
+        help="start a fine-tune's entropy temperature at sac.init_alpha instead of the "
+        "pretrained agent's",
+    )
     p.add_argument(
         "--set",
         dest="overrides",
@@ -212,6 +225,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         device=args.device,
         init_from=init_from,
         finetune=args.finetune,
+        finetune_reset_alpha=args.finetune_reset_alpha,
         sac_overrides=tuple(sac_over),
         backbone_overrides=tuple(bb_over),
         tags=tuple(sorted(tags)),
@@ -255,6 +269,17 @@ def auto_compile(backbone: str, total_steps: int, device: str) -> bool:
     )
 
 
+def finetune_sac_config(sac: SACConfig, config: TrainConfig) -> SACConfig:
+    """``sac`` with a fine-tune's own warm-up when the run has ``init_from`` and does not set
+    ``sac.learning_starts`` itself: one batch (``sac.batch_size`` transitions, collected with the
+    pretrained policy), so that a fine-tune starts updating at once instead of after the
+    from-scratch warm-up meant for a random policy. Otherwise ``sac`` is returned unchanged."""
+    explicit = any(o.partition("=")[0].strip() == "learning_starts" for o in config.sac_overrides)
+    if config.init_from is None or explicit:
+        return sac
+    return dataclasses.replace(sac, learning_starts=sac.batch_size)
+
+
 class Trainer:
     """Builds everything a run needs from its config, and runs the loop."""
 
@@ -268,7 +293,9 @@ class Trainer:
                 f"backbone {config.backbone!r} has no preset {config.preset!r}; "
                 f"presets: {', '.join(backbone.presets)}"
             )
-        self.sac_config = apply_overrides(SACConfig(), config.sac_overrides, "sac")
+        self.sac_config = finetune_sac_config(
+            apply_overrides(SACConfig(), config.sac_overrides, "sac"), config
+        )
         self.backbone_config = apply_overrides(
             backbone.presets[config.preset], config.backbone_overrides, "backbone"
         )
@@ -292,17 +319,24 @@ class Trainer:
             device=config.device,
             seed=config.seed,
         )
+        self.carried: dict[str, Any] | None = None
+        """What a fine-tune took from its pretrained agent (written to ``config.json``)."""
         if init is not None:
-            self._load_pretrained(init)
+            self.carried = self._load_pretrained(init)
         train_arms = list(layout.train) if isinstance(layout.train, tuple) else layout.train
         self.env = MultiMorphologyVectorEnv(
             train_arms, num_envs=layout.num_envs, n_max=layout.n_max, seed=config.seed
         )
         capacity = min(self.sac_config.buffer_size, config.total_steps)
         self.buffer = ReplayBuffer(
-            capacity, layout.n_max, TOKEN_DIM, GLOBAL_DIM, device=config.device, seed=config.seed
+            capacity,
+            layout.n_max,
+            TOKEN_DIM,
+            GLOBAL_DIM,
+            device=config.device,
+            seed=seeding.purpose_seed(config.seed, seeding.BUFFER),
         )
-        self.np_rng = np.random.default_rng(config.seed)
+        self.np_rng = seeding.generator(config.seed, seeding.EXPLORATION)
         self.step = 0
         self.wall_time = 0.0
         self.obs: VecObs | None = None
@@ -311,7 +345,9 @@ class Trainer:
 
     # ------------------------------------------------------------------ setup
 
-    def _load_pretrained(self, ckpt: dict[str, Any]) -> None:
+    def _load_pretrained(self, ckpt: dict[str, Any]) -> dict[str, Any]:
+        """Load the pretrained networks (and temperature), set the fine-tune mode, and return
+        what was carried over."""
         try:
             self.agent.load_weights(ckpt["agent"])
         except (RuntimeError, ValueError) as err:
@@ -321,6 +357,18 @@ class Trainer:
                 f"{ckpt.get('backbone_config')}; this run needs n_max={self.layout.n_max}): {err}"
             ) from None
         self.agent.set_finetune_mode(self.config.finetune)
+        carried: dict[str, Any] = {
+            "init_from": self.config.init_from,
+            "networks": "actor, critics, target critics",
+            "finetune": self.config.finetune,
+            "learning_starts": self.sac_config.learning_starts,
+        }
+        if self.config.finetune_reset_alpha or self.sac_config.alpha_mode == "fixed":
+            why = "--finetune-reset-alpha" if self.config.finetune_reset_alpha else "alpha_mode"
+            carried["log_alpha"] = f"not carried ({why}): init_alpha={self.sac_config.init_alpha}"
+        else:
+            carried["log_alpha"] = self.agent.carry_alpha(ckpt["agent"])
+        return carried
 
     def config_json(self) -> dict[str, Any]:
         """What ``config.json`` holds."""
@@ -329,6 +377,7 @@ class Trainer:
             backbone_config=dataclasses.asdict(self.backbone_config),
             sac=self.sac_config.to_dict(),
             param_counts=self.agent.parameter_counts(),
+            carried=self.carried,
             n_max_resolved=self.layout.n_max,
             num_envs_resolved=self.layout.num_envs,
             argv=sys.argv,
@@ -406,11 +455,19 @@ class Trainer:
             metrics_path.unlink(missing_ok=True)
             self.obs = self.env.reset(seed=cfg.seed)
         print(
-            f"morph.train: backbone={cfg.backbone}/{cfg.preset} params "
-            f"{self.agent.parameter_counts()} envs={','.join(cfg.envs)} K={self.layout.num_envs} "
-            f"n_max={self.layout.n_max} run_dir={self.run_dir}",
+            f"morph.train: backbone={cfg.backbone}/{cfg.preset} envs={','.join(cfg.envs)} "
+            f"K={self.layout.num_envs} n_max={self.layout.n_max} run_dir={self.run_dir}\n"
+            f"morph.train: parameters ({self.agent.finetune_mode}): "
+            f"{describe_parameters(self.agent.parameter_counts())}",
             flush=True,
         )
+        if self.carried is not None:
+            print(
+                f"morph.train: fine-tune from {cfg.init_from}: log alpha "
+                f"{self.carried['log_alpha']}, first update after "
+                f"{self.sac_config.learning_starts} steps",
+                flush=True,
+            )
         if self.sac_config.compile:
             print(
                 "morph.train: the SAC update is compiled with torch.compile (--no-compile turns "
@@ -498,6 +555,16 @@ class Trainer:
             writer.close()
             self.env.close()
         return results
+
+
+def describe_parameters(counts: dict[str, int]) -> str:
+    """``actor 1,234 trainable / 56 frozen; critic (each) ...`` from
+    :meth:`morph.sac.SACAgent.parameter_counts`."""
+    parts = []
+    for role, label in (("actor", "actor"), ("critic", "critic (each of 2)")):
+        total, trainable = counts[role], counts[f"{role}_trainable"]
+        parts.append(f"{label} {trainable:,} trainable / {total - trainable:,} frozen")
+    return "; ".join(parts)
 
 
 def _next_multiple(step: int, every: int) -> int:

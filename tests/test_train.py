@@ -55,7 +55,7 @@ def test_train_then_evaluate_every_backbone(tmp_path: Path, backbone: str, capsy
     assert config["param_counts"]["actor"] > 0 and config["param_counts"]["critic"] > 0
     assert config["envs"] == ["1-1", "env5"]
     out = capsys.readouterr().out
-    assert "env4" in out and "params" in out
+    assert "env4" in out and "parameters (full): actor" in out
     metrics = {r["metric"] for r in _metric_rows(run)}
     assert {"success_rate", "mean_return", "critic_loss", "actor_loss", "alpha"} <= metrics
     out_csv = tmp_path / f"{backbone}-eval.csv"
@@ -156,8 +156,40 @@ def test_fine_tune_from_checkpoint(tmp_path: Path) -> None:
         counts = config["param_counts"]
         if mode == "full":
             assert counts["actor_trainable"] == counts["actor"]
-        else:
-            assert counts["actor_trainable"] < counts["actor"]
+        else:  # the trunk is all but the output layer: most of the actor is frozen
+            assert counts["actor_trainable"] < 0.5 * counts["actor"]
+        assert config["carried"]["finetune"] == mode
+
+
+def test_fine_tune_carries_alpha_and_warms_up_for_one_batch(tmp_path: Path, capsys) -> None:
+    pre = tmp_path / "pre"
+    assert _train(tmp_path, "--backbone", "gru", "--envs", "1-1,env1", "--eval-envs", "env4",
+                  "--total-steps", "300", "--run-dir", str(pre)) == 0  # fmt: skip
+    saved = load_checkpoint(pre / CHECKPOINT_FILE)["agent"]["alpha"]["log_alpha"]
+    assert float(saved.mean()) < -0.01  # the pretrained temperature moved away from log 1 = 0
+    common = ["--backbone", "gru", "--envs", "env4", "--eval-envs", "env4", "--total-steps",
+              "200", "--init-from", str(pre)]  # fmt: skip
+    no_warmup = [a for a in TINY if a not in ("sac.learning_starts=64",)]
+    no_warmup.remove("--set")  # the flag before "sac.learning_starts=64"
+    assert no_warmup[:2] == ["--preset", "tiny"] and "sac.batch_size=32" in no_warmup
+    ft = tmp_path / "ft"
+    assert train.main([*no_warmup, *common, "--run-dir", str(ft)]) == 0
+    config = json.loads((ft / CONFIG_FILE).read_text())
+    assert config["carried"]["log_alpha"] == pytest.approx([float(saved.mean())])
+    assert config["sac"]["learning_starts"] == 32  # one batch (TINY's sac.batch_size)
+    first = load_checkpoint(ft / CHECKPOINT_FILE)["agent"]
+    assert first["num_updates"] == 200 - 32 + 1  # updates from the 32nd arm-step on
+    assert "first update after 32 steps" in capsys.readouterr().out
+
+    reset = tmp_path / "reset"
+    assert train.main([*no_warmup, *common, "--finetune-reset-alpha", "--run-dir", str(reset)]) == 0
+    config = json.loads((reset / CONFIG_FILE).read_text())
+    assert config["finetune_reset_alpha"] is True
+    assert config["carried"]["log_alpha"].startswith("not carried")
+    explicit = tmp_path / "explicit"
+    assert train.main([*no_warmup, *common, "--set", "sac.learning_starts=100",
+                       "--run-dir", str(explicit)]) == 0  # fmt: skip
+    assert json.loads((explicit / CONFIG_FILE).read_text())["sac"]["learning_starts"] == 100
 
 
 def _eval_at(run_dir: Path, step: int) -> dict[tuple[str, str], float]:

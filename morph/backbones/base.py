@@ -14,8 +14,11 @@ are arbitrary. Every module must be *padding invariant*: whatever is stored in p
 links (and Q) are unchanged. Outputs at padded links are arbitrary finite numbers: the SAC core masks
 them. Neither module keeps per-batch state between calls.
 
-Each module exposes ``trunk``: the sub-module(s) that encode the link tokens. Fine-tuning modes
-freeze it (see :mod:`morph.sac`); everything else counts as the head.
+Each module exposes ``output_layer``: the last ``nn.Linear``, the one that produces its outputs
+(``(mean, log_std)`` per link, or Q). Everything else is the module's *trunk*, whatever its kind
+(GRUs, message passing, attention, hidden MLP layers); the fine-tuning modes of :mod:`morph.sac`
+freeze trunks, so they mean the same for every backbone. (The registered backbones also name their
+token encoder ``.trunk``; the SAC core does not rely on it.)
 
 ``log_std`` is returned *raw* (unbounded): the SAC core clamps it to :data:`LOG_STD_BOUNDS` before
 sampling. Backbones never clamp, so a backbone's output is exactly what its head computes.
@@ -119,7 +122,10 @@ def check_inputs(
 class ActorModule(Protocol):
     """``forward(tokens, mask, globals) -> (mean, log_std)``, all per link ``[B, N]``."""
 
-    trunk: nn.Module
+    @property
+    def output_layer(self) -> nn.Module:
+        """The ``nn.Linear`` that produces ``(mean, log_std)``; the rest is the trunk."""
+        ...
 
     def __call__(
         self, tokens: torch.Tensor, mask: torch.Tensor, globals_: torch.Tensor
@@ -129,7 +135,10 @@ class ActorModule(Protocol):
 class CriticModule(Protocol):
     """``forward(tokens, mask, globals, actions) -> q [B]``."""
 
-    trunk: nn.Module
+    @property
+    def output_layer(self) -> nn.Module:
+        """The ``nn.Linear`` that produces Q; the rest is the trunk."""
+        ...
 
     def __call__(
         self,

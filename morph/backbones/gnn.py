@@ -184,6 +184,11 @@ class GNNActor(nn.Module):
         self.trunk = ChainEncoder(in_dim, config.hidden, config.rounds)
         self.head = make_mlp(config.hidden, config.hidden, config.head_layers, 2)
 
+    @property
+    def output_layer(self) -> nn.Module:
+        """The last ``Linear`` of the node head, which gives ``(mean, log_std)``."""
+        return self.head[-1]
+
     def forward(
         self, tokens: torch.Tensor, mask: torch.Tensor, globals_: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -213,6 +218,11 @@ class GNNCritic(nn.Module):
             1,
             layer_norm=config.critic_layer_norm,
         )
+
+    @property
+    def output_layer(self) -> nn.Module:
+        """The last ``Linear`` of the Q head."""
+        return self.head[-1]
 
     def forward(
         self,

@@ -170,6 +170,11 @@ class GRUActor(nn.Module):
         )
         self.head = nn.Linear(self.decoder.output_size, 2)
 
+    @property
+    def output_layer(self) -> nn.Module:
+        """The layer that turns the decoder's per-link state into ``(mean, log_std)``."""
+        return self.head
+
     def forward(
         self, tokens: torch.Tensor, mask: torch.Tensor, globals_: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -202,6 +207,11 @@ class GRUCritic(nn.Module):
             layer_norm=config.critic_layer_norm,
         )
 
+    @property
+    def output_layer(self) -> nn.Module:
+        """The last ``Linear`` of the deep MLP, which gives Q."""
+        return self.head[-1]
+
     def forward(
         self,
         tokens: torch.Tensor,
@@ -231,7 +241,10 @@ class GRUBackbone:
     presets: ClassVar[dict[str, GRUConfig]] = {
         # CPU-friendly: hidden 32 (not 64) halves the two recurrences, which dominate the actor.
         "default": GRUConfig(gru_hidden=32, mlp_hidden=256, mlp_layers=2),
-        "paper": GRUConfig(gru_hidden=28, mlp_hidden=1024, mlp_layers=4),
+        # Exactly the paper's networks: GRU hidden 28, 4 x 1024 MLPs, plain critics.
+        "paper": GRUConfig(gru_hidden=28, mlp_hidden=1024, mlp_layers=4, critic_layer_norm=False),
+        # The paper's sizes with morph's LayerNorm critics (a deviation, hence its own name).
+        "paper-ln": GRUConfig(gru_hidden=28, mlp_hidden=1024, mlp_layers=4),
         "tiny": GRUConfig(gru_hidden=8, mlp_hidden=16, mlp_layers=1),
     }
 

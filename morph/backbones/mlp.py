@@ -78,6 +78,11 @@ class MLPActor(nn.Module):
         self.trunk = make_mlp(in_dim, config.hidden, config.layers, out_dim=None)
         self.head = nn.Linear(config.hidden, 2 * spec.n_max)
 
+    @property
+    def output_layer(self) -> nn.Module:
+        """The layer that gives every slot's ``(mean, log_std)``."""
+        return self.head
+
     def forward(
         self, tokens: torch.Tensor, mask: torch.Tensor, globals_: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -101,6 +106,11 @@ class MLPCritic(nn.Module):
             in_dim, config.hidden, config.layers, out_dim=None, layer_norm=config.critic_layer_norm
         )
         self.head = nn.Linear(config.hidden, 1)
+
+    @property
+    def output_layer(self) -> nn.Module:
+        """The layer that gives Q."""
+        return self.head
 
     def forward(
         self,

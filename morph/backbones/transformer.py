@@ -139,6 +139,11 @@ class TransformerActor(nn.Module):
         self.trunk = LinkEncoder(spec.token_dim + spec.global_dim, config)
         self.head = nn.Linear(config.d_model, 2)
 
+    @property
+    def output_layer(self) -> nn.Module:
+        """The layer that gives each link's ``(mean, log_std)``."""
+        return self.head
+
     def forward(
         self, tokens: torch.Tensor, mask: torch.Tensor, globals_: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -167,6 +172,11 @@ class TransformerCritic(nn.Module):
             1,
             layer_norm=config.critic_layer_norm,
         )
+
+    @property
+    def output_layer(self) -> nn.Module:
+        """The last ``Linear`` of the Q head."""
+        return self.head[-1]
 
     def forward(
         self,

@@ -4,15 +4,13 @@ The data layout (padded link tokens, mask, globals, auto-reset with ``infos["fin
 the contract of :mod:`morph.layout`. Each arm runs the same task code as
 :class:`morph.envs.PlanarReacherEnv` (:class:`morph.envs.task.ReachEpisode`).
 
-Seeding: arm ``k`` draws its initial states, goals and joint noise from
-``gymnasium.utils.seeding.np_random(seed + k)``, the generator ``PlanarReacherEnv.reset(seed=seed +
-k)`` makes, and keeps drawing from it across its auto-resets, as a single env does across
-``reset()`` calls without a seed. So with a list of morphologies, arm ``k`` of
-``MultiMorphologyVectorEnv(ms, seed=s)`` matches ``PlanarReacherEnv(ms[k % len(ms)])`` reset with
-``seed=s + k`` (and then reset without a seed whenever its episode ends) step for step. With a
-sampler, arm ``k`` draws a new morphology at every episode start from its own second generator,
-``numpy.random.default_rng([seed + k, MORPHOLOGY_STREAM])``, so the task draws stay those of a
-single env.
+Seeding (:mod:`morph.seeding`): ``reset(seed=s)`` gives arm ``k`` its own task stream,
+``morph.seeding.generator(s, TASK, k)``, and (with a sampler) its own morphology stream,
+``generator(s, MORPHOLOGY, k)``; each arm keeps drawing from them across its auto-resets, as a
+single env does across ``reset()`` calls without a seed. So arm ``k`` matches a
+:class:`morph.envs.PlanarReacherEnv` whose ``np_random`` is that task generator, step for step, and
+no arm of one seed replays an arm of another. ``reset(episode_seeds=[e_0, ...])`` instead starts
+arm ``k`` exactly like ``PlanarReacherEnv.reset(seed=e_k)``: the evaluation's fixed episodes.
 
 Physics layout: ``"per_arm"`` gives every arm its own PyBullet client; ``"shared"`` loads all arms
 into one client, :data:`ARM_SPACING` apart, and advances them with one ``stepSimulation`` call
@@ -43,6 +41,7 @@ from morph.morphology import (
     parse_env_list,
     parse_spec,
 )
+from morph.seeding import MORPHOLOGY, TASK, check_seed, generator
 
 LAYOUTS: tuple[str, ...] = ("shared", "per_arm")
 """Physics layouts: all arms in one PyBullet client, or one client per arm."""
@@ -54,8 +53,6 @@ ARM_SPACING: float = 10.0
 """Distance in metres between the bases of neighbouring arms in a shared client (observations
 are relative to each base, so this only keeps the broadphase's bounding boxes apart)."""
 
-MORPHOLOGY_STREAM: int = 1
-"""Second seed word of each arm's morphology generator (keeps it apart from its task draws)."""
 
 
 STATE_FORMAT: int = 1
@@ -82,7 +79,7 @@ class MultiMorphologyVectorEnv:
         num_envs: K; defaults to the length of the list (required with a sampler).
         n_max: padded link count of the observations and actions; defaults to the largest link
             count of the list (or the sampler's ``max_links``).
-        seed: base seed (see the module docstring); ``None`` draws one at the first reset.
+        seed: the run's seed (see the module docstring); ``None`` draws one at the first reset.
         horizon: steps after which an episode is truncated.
         layout: ``"shared"`` or ``"per_arm"`` (see the module docstring).
 
@@ -216,29 +213,42 @@ class MultiMorphologyVectorEnv:
 
     # --- gym-like API ----------------------------------------------------------------------------
 
-    def reset(self, seed: int | None = None) -> VecObs:
+    def reset(
+        self, seed: int | None = None, *, episode_seeds: Sequence[int] | None = None
+    ) -> VecObs:
         """Start a new episode on every arm.
 
         Args:
-            seed: base seed; arm ``k`` uses ``seed + k`` (see the module docstring). ``None``
-                uses the constructor's seed on the first reset (or a fresh random one), and
-                otherwise continues every arm's random streams.
+            seed: the run's seed: arm ``k`` gets its own streams (see the module docstring).
+                ``None`` uses the constructor's seed on the first reset (or a fresh random one),
+                and otherwise continues every arm's random streams.
+            episode_seeds: instead of ``seed``, one seed per arm: arm ``k`` starts exactly as
+                ``PlanarReacherEnv.reset(seed=episode_seeds[k])`` (evaluation episodes).
 
         Returns:
             The padded first observations.
         """
         self._check_open()
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-            raise ValueError(f"seed must be a non-negative integer or None; got {seed!r}")
-        if seed is None and not self._rngs:
-            seed = self._seed
-            if seed is None:
-                seed = int(np.random.SeedSequence().generate_state(1)[0] >> 1)
         if seed is not None:
-            self._rngs = [seeding.np_random(seed + k)[0] for k in range(self.num_envs)]
-            self._morph_rngs = [
-                np.random.default_rng([seed + k, MORPHOLOGY_STREAM]) for k in range(self.num_envs)
-            ]
+            check_seed(seed)
+        if episode_seeds is not None:
+            if seed is not None:
+                raise ValueError("give reset() a seed or episode_seeds, not both")
+            if len(episode_seeds) != self.num_envs:
+                raise ValueError(
+                    f"episode_seeds needs one seed per arm ({self.num_envs}); got "
+                    f"{len(episode_seeds)}"
+                )
+            self._rngs = [seeding.np_random(check_seed(e))[0] for e in episode_seeds]
+            self._morph_rngs = [generator(check_seed(e), MORPHOLOGY) for e in episode_seeds]
+        else:
+            if seed is None and not self._rngs:
+                seed = self._seed
+                if seed is None:
+                    seed = int(np.random.SeedSequence().generate_state(1)[0] >> 1)
+            if seed is not None:
+                self._rngs = [generator(seed, TASK, k) for k in range(self.num_envs)]
+                self._morph_rngs = [generator(seed, MORPHOLOGY, k) for k in range(self.num_envs)]
         flat = [self._start_episode(k) for k in range(self.num_envs)]
         self._started = True
         tokens, globals_ = self._new_buffers()

@@ -1,7 +1,7 @@
 """The SAC agent: actor, twin critics, their targets, optimisers and the entropy temperature.
 
 The agent only talks to the backbone contract (:mod:`morph.backbones.base`): it never looks inside
-the networks except for their ``.trunk`` (fine-tuning). One update on a :class:`morph.buffer.Batch`
+the networks except for their ``.output_layer`` (fine-tuning). One update on a :class:`morph.buffer.Batch`
 (all terms per sample, with ``alpha_b = alpha[group_b]``):
 
 * critic target ``y = r + gamma * (1 - terminated) * (min_j Q'_j(s', a') - alpha_b log pi(a'|s'))``
@@ -18,12 +18,18 @@ Padded joints never carry gradient: sampled actions are 0 there via ``torch.wher
 :mod:`morph.sac.distributions`), the batch's stored actions are masked the same way before they
 reach a critic, and the padded slots of the actor's outputs get exactly zero gradient.
 
-Fine-tuning modes (:meth:`SACAgent.set_finetune_mode`):
+Fine-tuning modes (:meth:`SACAgent.set_finetune_mode`). A module's *trunk* is every parameter
+but those of its ``output_layer`` (:mod:`morph.backbones.base`), so a mode freezes the same part of
+every backbone:
 
 * ``"full"``: everything trains (the default);
-* ``"frozen-trunk"``: the actor's ``.trunk`` is frozen, the critics train fully (the value
-  function must re-fit to the new arm even when the link encoder is kept);
-* ``"heads"``: the ``.trunk`` of the actor and of both critics is frozen; only the heads train.
+* ``"frozen-trunk"``: the actor's trunk is frozen, so the policy is re-fitted as a linear read-out
+  of the pretrained features; the critics train fully (the value function must re-fit to the new
+  arm even when the policy's features are kept);
+* ``"heads"``: the trunks of the actor and of both critics are frozen; only the three output layers
+  train.
+
+:meth:`SACAgent.parameter_counts` reports what each mode leaves trainable.
 
 Statistics (:class:`UpdateStats`) stay tensors on the agent's device: converting to python floats
 forces a host-device synchronisation, so the trainer converts only the updates it logs
@@ -134,11 +140,7 @@ class SACAgent:
         self.target_critics = copy.deepcopy(self.critics)
         self.target_critics.requires_grad_(False)
         for module, what in ((self.actor, "actor"), (self.critics[0], "critic")):
-            if not isinstance(getattr(module, "trunk", None), nn.Module):
-                raise ValueError(
-                    f"backbone {self.backbone_name!r} built a {what} without a .trunk module "
-                    "(see morph.backbones.base)"
-                )
+            _output_params(module, what, self.backbone_name)  # fails early without output_layer
 
         self.generator = torch.Generator(device=self.device)
         """Source of every policy sample the agent draws (acting and updating)."""
@@ -373,11 +375,12 @@ class SACAgent:
             raise ValueError(f"fine-tune mode must be one of {FINETUNE_MODES}; got {mode!r}")
         self.actor.requires_grad_(True)
         self.critics.requires_grad_(True)
-        if mode in ("frozen-trunk", "heads"):
-            self.actor.trunk.requires_grad_(False)
+        frozen = [self.actor] if mode == "frozen-trunk" else []
         if mode == "heads":
-            for critic in self.critics:
-                critic.trunk.requires_grad_(False)
+            frozen = [self.actor, *self.critics]
+        for module in frozen:
+            module.requires_grad_(False)
+            module.output_layer.requires_grad_(True)
         self.finetune_mode = mode
         self.actor_optimizer, self.critic_optimizer = self._build_optimizers()
 
@@ -388,7 +391,7 @@ class SACAgent:
             if not params:
                 raise ValueError(
                     f"fine-tune mode {self.finetune_mode!r} leaves the {what} of backbone "
-                    f"{self.backbone_name!r} nothing to train (is all of it in .trunk?)"
+                    f"{self.backbone_name!r} nothing to train (its output_layer has no parameters)"
                 )
         self._actor_params = actor_params
         return (
@@ -399,7 +402,8 @@ class SACAgent:
     # ---------------------------------------------------------------- bookkeeping
 
     def parameter_counts(self) -> dict[str, int]:
-        """Parameters of the actor and of ONE critic, in total and trainable."""
+        """Parameters of the actor and of ONE critic, in total and trainable (per the fine-tune
+        mode; the frozen count is the difference)."""
         return {
             "actor": _count(self.actor.parameters()),
             "critic": _count(self.critics[0].parameters()),
@@ -461,9 +465,8 @@ class SACAgent:
     def load_weights(self, state: dict[str, Any]) -> None:
         """Load only the actor, critics and target critics of ``state`` (for fine-tuning).
 
-        Keeps this agent's optimisers, temperature (``config.init_alpha``), counter, generator and
-        fine-tune mode; the saved ``log_alpha`` is in ``state["alpha"]["log_alpha"]`` for a
-        trainer that wants to start from it. ``spec.n_max`` may differ from the saved one (to
+        Keeps this agent's optimisers, temperature, counter, generator and fine-tune mode; a
+        fine-tune carries the saved temperature over with :meth:`carry_alpha`. ``spec.n_max`` may differ from the saved one (to
         fine-tune or evaluate on longer arms): backbones whose weights do not depend on it load
         fine, the others (``mlp``) fail with a ValueError naming the mismatch.
         """
@@ -482,6 +485,24 @@ class SACAgent:
                     f"the saved {what} does not fit this agent (saved spec {state.get('spec')}, "
                     f"this agent's {dataclasses.asdict(self.spec)}): {str(err).splitlines()[0]}"
                 ) from None
+
+    def carry_alpha(self, state: dict[str, Any]) -> list[float]:
+        """Start this agent's temperature from the one saved in ``state`` (a fine-tune).
+
+        With as many groups as the saved agent, group ``g`` gets the saved group ``g``; otherwise
+        (a 2+4-link agent fine-tuned on one arm, say) every group gets the mean of the saved
+        ``log alpha``. The temperature's optimiser starts afresh.
+
+        Returns:
+            The carried ``log alpha`` per group.
+        """
+        saved = torch.as_tensor(state["alpha"]["log_alpha"], dtype=torch.float32).reshape(-1)
+        if saved.numel() == 0 or not bool(torch.isfinite(saved).all()):
+            raise ValueError(f"the saved log alpha must be finite numbers; got {saved.tolist()}")
+        if saved.numel() != self.num_groups:
+            saved = saved.mean().expand(self.num_groups)
+        self.alpha.set_log_alpha(saved.to(self.device))
+        return [float(v) for v in self.alpha.log_alpha().cpu()]
 
     def _check_compatible(self, state: dict[str, Any], *, same_n_max: bool = True) -> None:
         if state.get("backbone") != self.backbone_name:
@@ -599,6 +620,24 @@ def _adam(params: list[nn.Parameter], lr: float) -> torch.optim.Optimizer:
 
 def _params_of(optimizer: torch.optim.Optimizer) -> list[torch.Tensor]:
     return [p for group in optimizer.param_groups for p in group["params"]]
+
+
+def _output_params(module: nn.Module, what: str, backbone: str) -> set[int]:
+    """Ids of the parameters of ``module.output_layer``, checked to be the module's own."""
+    layer = getattr(module, "output_layer", None)
+    if not isinstance(layer, nn.Module):
+        raise ValueError(
+            f"backbone {backbone!r} built a {what} without an output_layer module "
+            "(see morph.backbones.base)"
+        )
+    own = {id(p) for p in module.parameters()}
+    ids = {id(p) for p in layer.parameters()}
+    if not ids or not ids <= own:
+        raise ValueError(
+            f"backbone {backbone!r}: the {what}'s output_layer must be a sub-module with "
+            "parameters (see morph.backbones.base)"
+        )
+    return ids
 
 
 def _count(params: Iterable[nn.Parameter]) -> int:

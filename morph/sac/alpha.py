@@ -55,6 +55,11 @@ class Alpha(ABC):
         """``alpha`` per group, ``[num_groups]``, detached."""
         return self.log_alpha().exp()  # [G]
 
+    @abstractmethod
+    def set_log_alpha(self, log_alpha: torch.Tensor) -> None:
+        """Set ``log alpha`` per group from ``log_alpha [num_groups]``; a learned temperature's
+        optimiser starts afresh (its moments belonged to the old values)."""
+
     def per_sample(self, group: torch.Tensor) -> torch.Tensor:
         """``alpha[group_b]`` for each sample: ``[B]`` from ``group [B]`` int64, detached."""
         return self.values()[group]  # [B]
@@ -103,6 +108,9 @@ class FixedAlpha(Alpha):
 
     def log_alpha(self) -> torch.Tensor:
         return self._log_alpha
+
+    def set_log_alpha(self, log_alpha: torch.Tensor) -> None:
+        self._log_alpha.copy_(_checked_log_alpha(log_alpha, self.num_groups))
 
     def update(
         self, log_prob: torch.Tensor, n_real: torch.Tensor, group: torch.Tensor
@@ -174,6 +182,14 @@ class AutoAlpha(Alpha):
         target = target_entropy(n_real, self.target_entropy_per_joint).to(log_prob)  # [B]
         return -(log_alpha * (log_prob + target).detach()).mean()
 
+    def set_log_alpha(self, log_alpha: torch.Tensor) -> None:
+        values = _checked_log_alpha(log_alpha, self.num_groups)
+        if not self.per_group:
+            values = values.mean().reshape(1)
+        with torch.no_grad():
+            self._table.weight.copy_(values.to(self._table.weight)[:, None])
+        self.optimizer.state.clear()
+
     def update(
         self, log_prob: torch.Tensor, n_real: torch.Tensor, group: torch.Tensor
     ) -> torch.Tensor | None:
@@ -218,6 +234,15 @@ def make_alpha(config: SACConfig, num_groups: int, device: torch.device | str = 
         per_group=config.alpha_mode == "auto-per-group",
         device=device,
     )
+
+
+def _checked_log_alpha(log_alpha: torch.Tensor, num_groups: int) -> torch.Tensor:
+    values = torch.as_tensor(log_alpha).detach().reshape(-1)
+    if values.numel() != num_groups or not bool(torch.isfinite(values).all()):
+        raise ValueError(
+            f"log_alpha must be {num_groups} finite numbers (one per group); got {values.tolist()}"
+        )
+    return values
 
 
 def _check_args(alpha: float, num_groups: int) -> None:

@@ -159,15 +159,24 @@ def check_gradient_isolation(backbone: Any, config: Any, role: str) -> None:
         assert actions.grad[batch.mask].abs().sum() > 0
 
 
-def check_trunk(backbone: Any, config: Any, role: str) -> None:
-    """``.trunk`` is a module whose parameters are a non-empty proper subset of the module's."""
+def check_output_layer(backbone: Any, config: Any, role: str) -> None:
+    """``output_layer`` is the module's own ``Linear`` that produces its outputs (2 per link for
+    the actor, 1 for the critic), holding some but not all of its parameters."""
     module = build(backbone, role, make_spec(4), config)
-    assert isinstance(module.trunk, nn.Module)
+    layer = module.output_layer
+    assert isinstance(layer, nn.Linear)
+    assert any(m is layer for m in module.modules())
+    assert layer.out_features in ((2, 2 * 4) if role == "actor" else (1,))
     everything = {id(p) for p in module.parameters()}
-    trunk = {id(p) for p in module.trunk.parameters()}
-    assert trunk, "the trunk has no parameters"
-    assert trunk < everything, "the trunk must be a proper subset of the parameters"
-    assert count_parameters(module.trunk) < count_parameters(module)
+    own = {id(p) for p in layer.parameters()}
+    assert own and own < everything
+    # it really is the output: perturbing its bias moves every real output
+    batch = make_batch([4, 2], 4, seed=1)
+    before = real_outputs(module, role, batch)
+    with torch.no_grad():
+        layer.bias.add_(1.0)
+    after = real_outputs(module, role, batch)
+    assert (before - after).abs().min() > 0
 
 
 def check_stateless_and_copyable(backbone: Any, config: Any, role: str) -> None:
@@ -223,7 +232,7 @@ ALL_CHECKS = (
     check_garbage_invariance,
     check_alone_equals_batched,
     check_gradient_isolation,
-    check_trunk,
+    check_output_layer,
     check_stateless_and_copyable,
     check_ensemble_vmap,
 )
@@ -405,6 +414,10 @@ class _MeanActor(nn.Module):
         self.trunk = nn.Linear(spec.token_dim + spec.global_dim, config.hidden)
         self.head = nn.Linear(config.hidden, 2)
 
+    @property
+    def output_layer(self) -> nn.Module:
+        return self.head
+
     def forward(
         self, tokens: torch.Tensor, mask: torch.Tensor, globals_: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -421,6 +434,10 @@ class _MeanCritic(nn.Module):
         self.spec = spec
         self.trunk = nn.Linear(spec.token_dim + 1, config.hidden)
         self.head = nn.Linear(config.hidden + spec.global_dim, 1)
+
+    @property
+    def output_layer(self) -> nn.Module:
+        return self.head
 
     def forward(
         self,

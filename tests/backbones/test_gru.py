@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 from torch import nn
@@ -85,6 +87,11 @@ def test_paper_preset_is_gru_28_and_mlp_4x1024() -> None:
     widths = [m.out_features for m in critic.head if isinstance(m, nn.Linear)]
     assert widths == [1024] * 4 + [1]
     assert count_parameters(actor) > count_parameters(actor.trunk) > 0
+    # the paper's critics have no LayerNorm; that deviation is the "paper-ln" preset
+    assert not any(isinstance(m, nn.LayerNorm) for m in critic.modules())
+    ln = GRUBackbone.build_critic(spec, GRUBackbone.presets["paper-ln"])
+    assert any(isinstance(m, nn.LayerNorm) for m in ln.modules())
+    assert GRUBackbone.presets["paper-ln"] == dataclasses.replace(config, critic_layer_norm=True)
 
 
 def test_trunk_is_the_token_encoder() -> None:

@@ -19,6 +19,7 @@ from morph.morphology import (
     MorphologySampler,
     parse_spec,
 )
+from morph.seeding import TASK, generator
 
 MIXED = ["env1", "env4", "env9", "1-2-0.5+U", "0.6-0.8"]  # N = 4, 3, 3, 3, 2; noisy and not
 
@@ -49,7 +50,10 @@ def test_matches_single_envs_step_for_step(layout: str) -> None:
         assert vec.n_max == 4 and vec.num_envs == k_envs
         assert vec.morphologies == [parse_spec(MIXED[k % len(MIXED)]) for k in range(k_envs)]
         obs = vec.reset()
-        single_obs = [env.reset(seed=seed + k)[0] for k, env in enumerate(singles)]
+        single_obs = []
+        for k, env in enumerate(singles):
+            env.np_random = generator(seed, TASK, k)  # arm k's task stream
+            single_obs.append(env.reset()[0])
         controllers = [ScriptedReacher(env.n_links) for env in singles]
         returns = np.zeros(k_envs)
         successes = truncations = 0
@@ -203,13 +207,40 @@ def test_reset_seeding() -> None:
         c = vec.reset()  # continues the streams: new episodes
         np.testing.assert_array_equal(a.tokens, b.tokens)
         assert not np.array_equal(a.tokens, c.tokens)
-        assert not np.array_equal(a.tokens[0], a.tokens[1])  # arm k uses seed + k
+        assert not np.array_equal(a.tokens[0], a.tokens[1])  # each arm has its own stream
         single = PlanarReacherEnv("env3")
         try:
-            obs, _ = single.reset(seed=6)
+            single.np_random = generator(5, TASK, 1)
+            obs, _ = single.reset()
             np.testing.assert_array_equal(_flat(b, 1, 4), obs)
+            e = vec.reset(episode_seeds=[11, 6])  # evaluation episodes: reset(seed=e) exactly
+            obs, _ = single.reset(seed=6)
+            np.testing.assert_array_equal(_flat(e, 1, 4), obs)
         finally:
             single.close()
+        with pytest.raises(ValueError, match="one seed per arm"):
+            vec.reset(episode_seeds=[1])
+        with pytest.raises(ValueError, match="not both"):
+            vec.reset(seed=1, episode_seeds=[1, 2])
+
+
+def _first_goals(obs: VecObs) -> list[tuple[float, float]]:
+    """Each arm's goal relative to its base, from its first link token's goal-minus-tip and tip."""
+    goal = obs.tokens[:, 0, 0:2] + obs.tokens[:, 0, 2:4]  # [K, 2]
+    return [tuple(np.round(g, 6)) for g in goal]
+
+
+def test_seeds_do_not_replay_each_other_nor_the_evaluation_episodes() -> None:
+    with MultiMorphologyVectorEnv(["env4"], num_envs=4, seed=0) as vec:
+        runs = {s: _first_goals(vec.reset(seed=s)) for s in (0, 1)}
+        evaluation = set()
+        for start in range(0, 200, 4):
+            evaluation |= set(_first_goals(vec.reset(episode_seeds=list(range(start, start + 4)))))
+    # before: arm k + 1 of seed s started as arm k of seed s + 1
+    assert runs[0][1:] != runs[1][:-1]
+    assert len(set(runs[0]) | set(runs[1])) == 8
+    # before: the training arms started from the goals of evaluation episodes 0 ... K - 1
+    assert not (set(runs[0]) | set(runs[1])) & evaluation
 
 
 def test_state_dict_round_trip_continues_exactly() -> None:

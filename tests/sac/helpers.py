@@ -42,6 +42,10 @@ class LinkMLPActor(nn.Module):
         )
         self.head = nn.Linear(config.hidden, 2)
 
+    @property
+    def output_layer(self) -> nn.Module:
+        return self.head
+
     def forward(self, tokens, mask, globals_):
         g = globals_.unsqueeze(1).expand(-1, tokens.shape[1], -1)  # [B, N, G]
         out = self.head(self.trunk(torch.cat((tokens, g), dim=-1)))  # [B, N, 2]
@@ -55,6 +59,10 @@ class PoolCritic(nn.Module):
         super().__init__()
         self.trunk = nn.Sequential(nn.Linear(spec.token_dim + 1, config.hidden), nn.Tanh())
         self.head = nn.Linear(config.hidden + spec.global_dim, 1)
+
+    @property
+    def output_layer(self) -> nn.Module:
+        return self.head
 
     def forward(self, tokens, mask, globals_, actions):
         zero = tokens.new_zeros(())
@@ -95,6 +103,10 @@ class FixedQCritic(nn.Module):
         super().__init__()
         self.trunk = nn.Identity()
         self.c = nn.Parameter(torch.tensor(FixedQBackbone.C))
+
+    @property
+    def output_layer(self) -> nn.Module:
+        return self  # its one parameter is its output
 
     def forward(self, tokens, mask, globals_, actions):
         return self.c + torch.where(mask, actions, actions.new_zeros(())).sum(-1)  # [B]
