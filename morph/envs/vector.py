@@ -54,7 +54,6 @@ ARM_SPACING: float = 10.0
 are relative to each base, so this only keeps the broadphase's bounding boxes apart)."""
 
 
-
 STATE_FORMAT: int = 1
 """Version of the :meth:`MultiMorphologyVectorEnv.state_dict` layout."""
 

@@ -71,7 +71,12 @@ def test_heads_mode_updates_only_the_output_layers(name: str) -> None:
 
 @pytest.mark.parametrize(
     ("saved_groups", "new_groups", "mode"),
-    [(1, 1, "auto-shared"), (2, 2, "auto-per-group"), (2, 1, "auto-shared"), (2, 3, "auto-per-group")],
+    [
+        (1, 1, "auto-shared"),
+        (2, 2, "auto-per-group"),
+        (2, 1, "auto-shared"),
+        (2, 3, "auto-per-group"),
+    ],
 )
 def test_carry_alpha_copies_groups_or_their_mean(
     saved_groups: int, new_groups: int, mode: str
