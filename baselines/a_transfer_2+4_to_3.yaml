@@ -58,6 +58,20 @@ sizes:
     stages:
       pretrain: {args: {total_steps: 24000}}
       finetune: {args: {total_steps: 12000}}
+  # CPU-sized, one core per run, resumable across sessions: gru at its default preset (LayerNorm
+  # critics: morph's rows; the paper's 4 x 1024 networks need a GPU), 5 seeds, 150k arm-steps of
+  # pretraining (the default job's 2+4-link agent was still learning its own arms at 100k), 60k of
+  # fine-tuning; evaluations every 10k steps on 50 episodes, the final test on 200.
+  cpu:
+    args:
+      preset: default
+      eval_every: 10000
+    grid:
+      backbone: [gru]
+      seed: [0, 1, 2, 3, 4]
+    stages:
+      pretrain: {args: {total_steps: 150000}}
+      finetune: {args: {total_steps: 60000}}
   smoke:
     args:
       preset: tiny
