@@ -12,7 +12,8 @@ two streams of a run, and no two runs of different seeds, replay each other:
   evaluation goal is never a training goal by construction of the seeds (before, the training arms
   started from the goals of evaluation episodes ``0 ... K-1``);
 * the networks' initialisation, the policy's samples, the replay buffer's draws and the trainer's
-  warm-up actions each get one integer seed (:func:`purpose_seed`).
+  warm-up actions each get one integer seed (:func:`purpose_seed`) or generator
+  (:func:`generator`), as does hindsight relabelling.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ BUFFER: int = 4
 """Spawn key of the replay buffer's index draws."""
 EXPLORATION: int = 5
 """Spawn key of the trainer's uniform warm-up actions."""
+HINDSIGHT: int = 6
+"""Spawn key of hindsight relabelling's choice of future steps."""
 
 
 def check_seed(seed: object) -> int:

@@ -43,6 +43,7 @@ from morph.checkpoint import capture_rng_state, load_checkpoint, restore_rng_sta
 from morph.config import FINETUNE_MODES, RunLayout, TrainConfig, apply_overrides, split_specs
 from morph.envs import MultiMorphologyVectorEnv
 from morph.evaluation import EvalResult, evaluate_policy, format_table
+from morph.her import Hindsight
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
 from morph.morphology import THETA_MAX
 from morph.run_dir import (
@@ -327,7 +328,10 @@ class Trainer:
         self.env = MultiMorphologyVectorEnv(
             train_arms, num_envs=layout.num_envs, n_max=layout.n_max, seed=config.seed
         )
-        capacity = min(self.sac_config.buffer_size, config.total_steps)
+        # Every arm-step stores one transition, plus her_future_k relabelled copies of it.
+        capacity = min(
+            self.sac_config.buffer_size, config.total_steps * (1 + self.sac_config.her_future_k)
+        )
         self.buffer = ReplayBuffer(
             capacity,
             layout.n_max,
@@ -337,6 +341,13 @@ class Trainer:
             seed=seeding.purpose_seed(config.seed, seeding.BUFFER),
         )
         self.np_rng = seeding.generator(config.seed, seeding.EXPLORATION)
+        self.hindsight: Hindsight | None = None
+        if self.sac_config.her_future_k > 0:
+            self.hindsight = Hindsight(
+                self.sac_config.her_future_k,
+                seeding.generator(config.seed, seeding.HINDSIGHT),
+                self.env.horizon,
+            )
         self.step = 0
         self.wall_time = 0.0
         self.obs: VecObs | None = None
@@ -402,6 +413,7 @@ class Trainer:
             "step": self.step,
             "wall_time": self.wall_time,
             "episodes_since_log": {k: [list(e) for e in v] for k, v in self.ep_stats.items()},
+            "hindsight": self.hindsight.state_dict() if self.hindsight is not None else None,
         }
         save_checkpoint(self.run_dir / CHECKPOINT_FILE, payload)
 
@@ -415,6 +427,8 @@ class Trainer:
             # grow: a run extended past its end (--resume --total-steps) has a larger buffer
             self.buffer.load_state_dict(ckpt["buffer"], grow=True)
         self.obs = self.env.load_state_dict(ckpt["env"])
+        if self.hindsight is not None:
+            self.hindsight.load_state_dict(ckpt["hindsight"])
         restore_rng_state(ckpt["rng"], self.np_rng)
         self.step = int(ckpt["step"])
         self.wall_time = float(ckpt["wall_time"])
@@ -431,6 +445,19 @@ class Trainer:
             actions = self.np_rng.uniform(-1.0, 1.0, size=obs.mask.shape).astype(np.float32)
             return np.where(obs.mask, actions, 0.0).astype(np.float32)  # [K, N_max]
         return self.agent.act_np(obs, deterministic=False)
+
+    def _relabel(
+        self, actions: np.ndarray, stored_next: VecObs, done: np.ndarray, next_obs: VecObs
+    ) -> None:
+        """Record the step for hindsight relabelling and store the relabelled copies of the
+        episodes it ended."""
+        assert self.hindsight is not None
+        arms = list(self.env.morphologies)  # after auto-reset: the arms of the next episodes
+        groups = [self.layout.group_of(m) for m in arms]
+        for r in self.hindsight.step(actions, stored_next, done, next_obs, arms, groups):
+            self.buffer.add(
+                r.obs, r.actions, r.reward, r.next_obs, r.terminated, r.truncated, r.group
+            )
 
     def _evaluate(self, writer: MetricsWriter, episodes: int) -> list[EvalResult]:
         """Evaluate the deterministic policy and write its rows at the current step."""
@@ -454,6 +481,9 @@ class Trainer:
             atomic_write_json(self.run_dir / CONFIG_FILE, self.config_json())
             metrics_path.unlink(missing_ok=True)
             self.obs = self.env.reset(seed=cfg.seed)
+            if self.hindsight is not None:
+                arms = list(self.env.morphologies)
+                self.hindsight.start(self.obs, arms, [self.layout.group_of(m) for m in arms])
         print(
             f"morph.train: backbone={cfg.backbone}/{cfg.preset} envs={','.join(cfg.envs)} "
             f"K={self.layout.num_envs} n_max={self.layout.n_max} run_dir={self.run_dir}\n"
@@ -506,6 +536,8 @@ class Trainer:
                 stored_next = _where_done(done, obs.mask, infos.get("final_obs"), next_obs)
                 groups = np.array([self.layout.group_of(m) for m in arms], dtype=np.int64)
                 self.buffer.add(obs, actions, reward, stored_next, terminated, truncated, groups)
+                if self.hindsight is not None:
+                    self._relabel(actions, stored_next, done, next_obs)
                 for i in np.flatnonzero(done):
                     ep_stats[arms[i].label].append(
                         (float(infos["episode_return"][i]), bool(infos["is_success"][i]))

@@ -410,3 +410,22 @@ def test_a_resumed_run_keeps_its_compile_decision(
     monkeypatch.setattr(train, "AUTO_COMPILE_MIN_STEPS", 10**9)
     assert _train(tmp_path, "--resume", "--total-steps", "300", "--run-dir", str(run)) == 0
     assert "update is compiled" in capsys.readouterr().out
+
+
+def test_hindsight_relabels_into_the_buffer_and_resumes_exactly(tmp_path: Path) -> None:
+    common = ["--backbone", "mlp", "--envs", "1-1,env4", "--eval-envs", "env4", "--eval-every",
+              "300", "--set", "sac.her_future_k=2"]  # fmt: skip
+    direct, extended = tmp_path / "direct", tmp_path / "extended"
+    # K = 4 arms: their first episodes end (200 steps) at arm-step 800
+    assert _train(tmp_path, *common, "--total-steps", "1200", "--run-dir", str(direct)) == 0
+    buffer = load_checkpoint(direct / CHECKPOINT_FILE)["buffer"]
+    assert int(buffer["total_added"]) > 1200 + 800  # the real and the relabelled transitions
+    # stopped at 600, mid-episode: the records in progress travel in the checkpoint
+    assert _train(tmp_path, *common, "--total-steps", "600", "--run-dir", str(extended)) == 0
+    assert _train(tmp_path, "--resume", "--total-steps", "1200", "--run-dir", str(extended)) == 0
+
+    def rows(run: Path) -> list[tuple[str, str, str, str]]:
+        return [(r["step"], r["morphology"], r["metric"], r["value"])
+                for r in _metric_rows(run) if r["metric"] != "env_steps_per_s"]  # fmt: skip
+
+    assert rows(extended) == rows(direct)

@@ -104,6 +104,13 @@ class SACConfig:
     ``compile``) and did not change what it learned; it does not help the other backbones (their
     small products get slower in bf16). Figures: ``docs/benchmarks.md`` ("Training throughput")."""
 
+    her_future_k: int = 0
+    """Hindsight relabelling of the reach task (:mod:`morph.her`): when an arm's episode ends,
+    each of its transitions is stored again this many times, each time with the goal moved to a
+    fingertip position reached later in the episode ("future" strategy), its tokens, hold
+    counter, reward and ``terminated`` recomputed. ``0`` turns it off. Relabelled transitions
+    share the replay buffer with the real ones and earn no gradient updates of their own."""
+
     compile: bool = False
     """Compile the update's two loss computations (critic, actor) with ``torch.compile`` at the
     first update. Measured on the 2-core CPU build machine (``docs/benchmarks.md``, "Training
@@ -131,6 +138,7 @@ class SACConfig:
             ("buffer_size", 1),
             ("learning_starts", 0),
             ("target_update_interval", 1),
+            ("her_future_k", 0),
         ):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool):
