@@ -56,6 +56,10 @@ class TrainConfig:
         backbone_overrides: ``FIELD=VALUE`` overrides of the backbone preset.
         tags: free-form labels for sweeps and analysis.
         n_max: largest link count the networks accept; 0 means the largest of envs and eval_envs.
+        max_wall_time: seconds of training (wall clock, evaluations included) after which the run
+            stops early and makes its final evaluation; 0 means no limit. For time-to-result
+            protocols: such a run's length depends on the machine, so it is not reproducible step
+            for step.
     """
 
     backbone: str = "gru"
@@ -80,6 +84,7 @@ class TrainConfig:
     backbone_overrides: tuple[str, ...] = ()
     tags: tuple[tuple[str, str], ...] = ()
     n_max: int = 0
+    max_wall_time: float = 0.0
 
     def __post_init__(self) -> None:
         if self.total_steps <= 0:
@@ -97,6 +102,14 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a bool; got {getattr(self, name)!r}")
         if self.eval_episodes <= 0 or self.final_eval_episodes <= 0:
             raise ValueError("eval_episodes and final_eval_episodes must be positive")
+        if (
+            isinstance(self.max_wall_time, bool)
+            or not isinstance(self.max_wall_time, int | float)
+            or not self.max_wall_time >= 0
+        ):
+            raise ValueError(
+                f"max_wall_time must be a number of seconds >= 0; got {self.max_wall_time!r}"
+            )
         if not 0 <= self.n_max <= MAX_LINKS:
             raise ValueError(f"n_max must lie in [0, {MAX_LINKS}]; got {self.n_max}")
 

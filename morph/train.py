@@ -171,6 +171,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help="torch CPU threads (1 is fastest for these small networks)",
     )
+    p.add_argument(
+        "--max-wall-time",
+        type=float,
+        default=d.max_wall_time,
+        help="stop training after this many seconds of wall clock (evaluations included) and make "
+        "the final evaluation; 0: no limit",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -231,6 +238,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         backbone_overrides=tuple(bb_over),
         tags=tuple(sorted(tags)),
         n_max=args.n_max,
+        max_wall_time=args.max_wall_time,
     )
 
 
@@ -446,6 +454,10 @@ class Trainer:
             return np.where(obs.mask, actions, 0.0).astype(np.float32)  # [K, N_max]
         return self.agent.act_np(obs, deterministic=False)
 
+    def _out_of_time(self) -> bool:
+        limit = self.config.max_wall_time
+        return limit > 0 and self.wall_time >= limit
+
     def _relabel(
         self, actions: np.ndarray, stored_next: VecObs, done: np.ndarray, next_obs: VecObs
     ) -> None:
@@ -528,7 +540,7 @@ class Trainer:
         obs = self.obs
         assert obs is not None
         try:
-            while self.step < cfg.total_steps:
+            while self.step < cfg.total_steps and not self._out_of_time():
                 arms = list(self.env.morphologies)  # before the step: auto-reset may resample
                 actions = self._explore(obs)  # [K, N_max] unit
                 next_obs, reward, terminated, truncated, infos = self.env.step(actions * THETA_MAX)
@@ -579,6 +591,7 @@ class Trainer:
                 {
                     "step": self.step,
                     "wall_time": self.wall_time,
+                    "stopped_by": "total_steps" if self.step >= cfg.total_steps else "max_wall_time",
                     "eval": [r.as_row() for r in results],
                 },
             )

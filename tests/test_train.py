@@ -429,3 +429,15 @@ def test_hindsight_relabels_into_the_buffer_and_resumes_exactly(tmp_path: Path) 
                 for r in _metric_rows(run) if r["metric"] != "env_steps_per_s"]  # fmt: skip
 
     assert rows(extended) == rows(direct)
+
+
+def test_max_wall_time_stops_early_and_still_evaluates(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert _train(tmp_path, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4",
+                  "--total-steps", "10000000", "--max-wall-time", "1",
+                  "--run-dir", str(run)) == 0  # fmt: skip
+    done = json.loads((run / DONE_FILE).read_text())
+    assert done["stopped_by"] == "max_wall_time"
+    assert 0 < done["step"] < 10_000_000 and done["wall_time"] >= 1
+    assert (run / EVAL_FILE).exists()
+    assert _train(tmp_path, "--max-wall-time", "-1", "--run-dir", str(tmp_path / "bad")) == 2

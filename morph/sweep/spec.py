@@ -100,6 +100,7 @@ TRAIN_FLAGS: tuple[str, ...] = (
     "final_eval_episodes",
     "checkpoint_every",
     "n_max",
+    "max_wall_time",
     "device",
     "finetune",
     "no_save_buffer",
