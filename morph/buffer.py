@@ -48,13 +48,19 @@ class Batch(NamedTuple):
     terminated: torch.Tensor  # [B] bool, success: no bootstrap
     truncated: torch.Tensor  # [B] bool, time limit: bootstrap (for the record)
     group: torch.Tensor  # [B] int64, the alpha group / training morphology index
+    discount: torch.Tensor | None = None
+    """``[B]`` float32 bootstrap discount ``gamma ** m`` of ``m``-step transitions
+    (``sac.n_step``); ``None``: one-step transitions, discounted by ``sac.gamma``."""
 
     def to(self, device: torch.device | str, non_blocking: bool = False) -> Batch:
         """The same batch on ``device``."""
-        return Batch(*(t.to(device, non_blocking=non_blocking) for t in self))
+        return Batch(
+            *(None if t is None else t.to(device, non_blocking=non_blocking) for t in self)
+        )
 
 
-_FIELDS: tuple[str, ...] = Batch._fields
+_FIELDS: tuple[str, ...] = Batch._fields[:-1]
+"""The fields every buffer stores (``discount`` only with ``store_discount``)."""
 _LINK_FIELDS: frozenset[str] = frozenset({"tokens", "mask", "actions", "next_tokens"})
 """Fields with a link axis (dim 1), zero-padded from the arms' N to ``n_max`` when stored."""
 
@@ -72,6 +78,7 @@ class ReplayBuffer:
         seed: int | None = None,
         *,
         num_groups: int | None = None,
+        store_discount: bool = False,
     ) -> None:
         """Args:
         capacity: the most transitions kept; older ones are overwritten.
@@ -81,6 +88,8 @@ class ReplayBuffer:
         device: where the storage (and sampled batches) live.
         seed: seed of the sampling generator; ``None`` for a fresh random seed.
         num_groups: if given, :meth:`add` checks ``0 <= group < num_groups``.
+        store_discount: also store each transition's bootstrap discount (n-step returns:
+            :meth:`add` then needs ``discount``, and batches carry it).
         """
         for name, value, low in (
             ("capacity", capacity, 1),
@@ -112,6 +121,11 @@ class ReplayBuffer:
             "truncated": torch.zeros((c,), dtype=torch.bool, **kw),  # [C]
             "group": torch.zeros((c,), dtype=torch.int64, **kw),  # [C]
         }
+        self.store_discount = bool(store_discount)
+        self._fields: tuple[str, ...] = _FIELDS
+        if self.store_discount:
+            self._storage["discount"] = torch.zeros((c,), dtype=torch.float32, **kw)  # [C]
+            self._fields = (*_FIELDS, "discount")
         self._host: dict[str, np.ndarray] | None = (
             {name: t.numpy() for name, t in self._storage.items()}
             if self.device.type == "cpu"
@@ -145,6 +159,7 @@ class ReplayBuffer:
         terminated: ArrayLike,
         truncated: ArrayLike,
         group: ArrayLike | int,
+        discount: ArrayLike | None = None,
     ) -> None:
         """Store the transitions of K arms (numpy arrays or tensors, on any device).
 
@@ -159,6 +174,8 @@ class ReplayBuffer:
             terminated: ``[K]`` bool, success.
             truncated: ``[K]`` bool, time limit.
             group: ``[K]`` int (or one int for all arms), the alpha group of each arm.
+            discount: ``[K]`` bootstrap discounts in ``[0, 1]``; required exactly when the buffer
+                was built with ``store_discount``.
         """
         # Validation and padding run in NumPy: on arrays of a few arms a NumPy call costs about a
         # microsecond, a torch call several (the whole add went from ~380 to ~60 us per K=1 step
@@ -216,6 +233,18 @@ class ReplayBuffer:
                 f"group ids must be in [0, {self.num_groups or 'num_groups'}); got {grp.tolist()}"
             )
 
+        if (discount is not None) != self.store_discount:
+            raise ValueError(
+                "discount must be given exactly when the buffer stores discounts (store_discount="
+                f"{self.store_discount}); got {'one' if discount is not None else 'none'}"
+            )
+        extra = {}
+        if discount is not None:
+            disc = self._float(discount, "discount")  # [K]
+            self._check_shape(disc, (k,), "discount")
+            if ((disc < 0) | (disc > 1)).any():
+                raise ValueError(f"discount must lie in [0, 1]; got {disc.tolist()}")
+            extra["discount"] = disc
         values = {
             "tokens": tokens,
             "mask": mask,
@@ -227,6 +256,7 @@ class ReplayBuffer:
             "terminated": term,
             "truncated": trunc,
             "group": grp,
+            **extra,
         }
         keep = min(k, self.capacity)  # if K > capacity only the last `capacity` arms survive
         idx = (self._ptr + np.arange(k - keep, k)) % self.capacity  # [keep]
@@ -273,7 +303,7 @@ class ReplayBuffer:
         idx = torch.randint(size, (batch_size,), generator=self._generator).to(self.device)  # [B]
         # index_select rather than storage[idx]: the same rows, with less per-call work (68 -> 44
         # us for a batch of 256 from 10 fields, measured on the 2-core build machine).
-        return Batch(*(torch.index_select(self._storage[name], 0, idx) for name in _FIELDS))
+        return Batch(*(torch.index_select(self._storage[name], 0, idx) for name in self._fields))
 
     def state_dict(self) -> dict[str, Any]:
         """Stored transitions (only the filled part, on the CPU), pointer and generator state."""
@@ -320,7 +350,12 @@ class ReplayBuffer:
             self._full = self.total_added >= self.capacity
         size = len(self)
         for name, t in self._storage.items():
-            saved = state["storage"][name]
+            saved = state["storage"].get(name)
+            if saved is None:
+                raise ValueError(
+                    f"replay state has no field {name!r} (it was saved by a buffer without "
+                    "discounts: resume with the run's own sac.n_step)"
+                )
             if saved.shape[0] != size or saved.shape[1:] != t.shape[1:] or saved.dtype != t.dtype:
                 raise ValueError(
                     f"replay state field {name!r} has {saved.dtype} {tuple(saved.shape)}; expected "

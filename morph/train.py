@@ -46,6 +46,7 @@ from morph.evaluation import EvalResult, evaluate_policy, format_table
 from morph.her import Hindsight
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
 from morph.morphology import THETA_MAX
+from morph.nstep import NStepQueues
 from morph.run_dir import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
@@ -347,7 +348,13 @@ class Trainer:
             GLOBAL_DIM,
             device=config.device,
             seed=seeding.purpose_seed(config.seed, seeding.BUFFER),
+            store_discount=self.sac_config.n_step > 1,
         )
+        self.nstep: NStepQueues | None = None
+        if self.sac_config.n_step > 1:
+            self.nstep = NStepQueues(
+                self.sac_config.n_step, self.sac_config.gamma, self.layout.num_envs
+            )
         self.np_rng = seeding.generator(config.seed, seeding.EXPLORATION)
         self.hindsight: Hindsight | None = None
         if self.sac_config.her_future_k > 0:
@@ -422,6 +429,7 @@ class Trainer:
             "wall_time": self.wall_time,
             "episodes_since_log": {k: [list(e) for e in v] for k, v in self.ep_stats.items()},
             "hindsight": self.hindsight.state_dict() if self.hindsight is not None else None,
+            "nstep": self.nstep.state_dict() if self.nstep is not None else None,
         }
         save_checkpoint(self.run_dir / CHECKPOINT_FILE, payload)
 
@@ -437,6 +445,8 @@ class Trainer:
         self.obs = self.env.load_state_dict(ckpt["env"])
         if self.hindsight is not None:
             self.hindsight.load_state_dict(ckpt["hindsight"])
+        if self.nstep is not None:
+            self.nstep.load_state_dict(ckpt["nstep"])
         restore_rng_state(ckpt["rng"], self.np_rng)
         self.step = int(ckpt["step"])
         self.wall_time = float(ckpt["wall_time"])
@@ -467,8 +477,39 @@ class Trainer:
         arms = list(self.env.morphologies)  # after auto-reset: the arms of the next episodes
         groups = [self.layout.group_of(m) for m in arms]
         for r in self.hindsight.step(actions, stored_next, done, next_obs, arms, groups):
+            # relabelled transitions are one-step ones, also with sac.n_step > 1
+            one_step = (
+                np.full(len(r), self.sac_config.gamma) if self.buffer.store_discount else None
+            )
             self.buffer.add(
-                r.obs, r.actions, r.reward, r.next_obs, r.terminated, r.truncated, r.group
+                r.obs, r.actions, r.reward, r.next_obs, r.terminated, r.truncated, r.group, one_step
+            )
+
+    def _store(
+        self,
+        obs: VecObs,
+        actions: np.ndarray,
+        reward: np.ndarray,
+        stored_next: VecObs,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        groups: np.ndarray,
+    ) -> None:
+        """Store one vector step's transitions: as they are, or through the n-step queues."""
+        if self.nstep is None:
+            self.buffer.add(obs, actions, reward, stored_next, terminated, truncated, groups)
+            return
+        e = self.nstep.push(obs, actions, reward, stored_next, terminated, truncated, groups)
+        if e is not None:
+            self.buffer.add(
+                e.obs,
+                e.actions,
+                e.reward,
+                e.next_obs,
+                e.terminated,
+                e.truncated,
+                e.group,
+                e.discount,
             )
 
     def _evaluate(self, writer: MetricsWriter, episodes: int) -> list[EvalResult]:
@@ -547,7 +588,7 @@ class Trainer:
                 done = terminated | truncated
                 stored_next = _where_done(done, obs.mask, infos.get("final_obs"), next_obs)
                 groups = np.array([self.layout.group_of(m) for m in arms], dtype=np.int64)
-                self.buffer.add(obs, actions, reward, stored_next, terminated, truncated, groups)
+                self._store(obs, actions, reward, stored_next, terminated, truncated, groups)
                 if self.hindsight is not None:
                     self._relabel(actions, stored_next, done, next_obs)
                 for i in np.flatnonzero(done):
@@ -591,7 +632,9 @@ class Trainer:
                 {
                     "step": self.step,
                     "wall_time": self.wall_time,
-                    "stopped_by": "total_steps" if self.step >= cfg.total_steps else "max_wall_time",
+                    "stopped_by": "total_steps"
+                    if self.step >= cfg.total_steps
+                    else "max_wall_time",
                     "eval": [r.as_row() for r in results],
                 },
             )

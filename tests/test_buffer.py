@@ -126,7 +126,7 @@ def test_sampling_is_reproducible_and_resumable():
     resumed = ReplayBuffer(50, N_MAX, TOKEN_DIM, GLOBAL_DIM, seed=999)
     resumed.load_state_dict(torch.load(state_bytes, weights_only=True))
     assert len(resumed) == len(a) and resumed.total_added == a.total_added
-    for x, y in zip(a.sample(16), resumed.sample(16), strict=True):
+    for x, y in zip(a.sample(16)[:-1], resumed.sample(16)[:-1], strict=True):
         assert torch.equal(x, y)
     _add(a, 40, 15)  # wraps in both
     _add(resumed, 40, 15)
@@ -145,7 +145,7 @@ def test_a_full_buffer_that_never_wrapped_grows_into_a_larger_one_exactly():
     for buf in (grown, large):
         _add(buf, 40, 20)
     assert _stored_ids(grown) == _stored_ids(large) == list(range(60))
-    for x, y in zip(grown.sample(32), large.sample(32), strict=True):
+    for x, y in zip(grown.sample(32)[:-1], large.sample(32)[:-1], strict=True):
         assert torch.equal(x, y)
     for buf in (grown, large):
         _add(buf, 60, 15)  # both wrap
@@ -228,3 +228,27 @@ def test_bad_input_raises_clear_errors():
     assert len(buf) == 0  # nothing half-written by the refused calls
     with pytest.raises(ValueError, match="batch_size must be an int >= 1"):
         buf.sample(0)
+
+
+def test_discounts_are_stored_only_when_asked_for_and_checked():
+    plain = ReplayBuffer(10, N_MAX, TOKEN_DIM, GLOBAL_DIM, seed=0)
+    _add(plain, 0, 4)
+    assert plain.sample(3).discount is None
+    with_d = ReplayBuffer(10, N_MAX, TOKEN_DIM, GLOBAL_DIM, seed=0, store_discount=True)
+    with pytest.raises(ValueError, match="discount must be given exactly"):
+        _add(with_d, 0, 2)
+    obs = VecObs(
+        np.zeros((2, 2, TOKEN_DIM), np.float32),
+        np.ones((2, 2), bool),
+        np.zeros((2, GLOBAL_DIM), np.float32),
+    )
+    zeros = np.zeros(2, np.float32)
+    no = np.zeros(2, bool)
+    with_d.add(obs, zeros[:, None].repeat(2, 1), zeros, obs, no, no, 0, np.array([0.9, 0.81]))
+    batch = with_d.sample(64)
+    assert batch.discount is not None
+    assert set(batch.discount.tolist()) == {np.float32(0.9), np.float32(0.81)}
+    with pytest.raises(ValueError, match=r"discount must lie in \[0, 1\]"):
+        with_d.add(obs, zeros[:, None].repeat(2, 1), zeros, obs, no, no, 0, np.array([1.5, 0.5]))
+    with pytest.raises(ValueError, match="no field 'discount'"):
+        with_d.load_state_dict(plain.state_dict())

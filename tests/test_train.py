@@ -412,14 +412,21 @@ def test_a_resumed_run_keeps_its_compile_decision(
     assert "update is compiled" in capsys.readouterr().out
 
 
-def test_hindsight_relabels_into_the_buffer_and_resumes_exactly(tmp_path: Path) -> None:
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_hindsight_relabels_into_the_buffer_and_resumes_exactly(
+    tmp_path: Path, n_step: int
+) -> None:
     common = ["--backbone", "mlp", "--envs", "1-1,env4", "--eval-envs", "env4", "--eval-every",
-              "300", "--set", "sac.her_future_k=2"]  # fmt: skip
+              "300", "--set", "sac.her_future_k=2", "--set", f"sac.n_step={n_step}"]  # fmt: skip
     direct, extended = tmp_path / "direct", tmp_path / "extended"
     # K = 4 arms: their first episodes end (200 steps) at arm-step 800
     assert _train(tmp_path, *common, "--total-steps", "1200", "--run-dir", str(direct)) == 0
     buffer = load_checkpoint(direct / CHECKPOINT_FILE)["buffer"]
     assert int(buffer["total_added"]) > 1200 + 800  # the real and the relabelled transitions
+    if n_step > 1:  # n-step transitions (gamma^3) beside the relabelled one-step ones (gamma)
+        discounts = buffer["storage"]["discount"]
+        assert torch.isclose(discounts, torch.tensor(0.99**3)).any()
+        assert torch.isclose(discounts, torch.tensor(0.99)).any()
     # stopped at 600, mid-episode: the records in progress travel in the checkpoint
     assert _train(tmp_path, *common, "--total-steps", "600", "--run-dir", str(extended)) == 0
     assert _train(tmp_path, "--resume", "--total-steps", "1200", "--run-dir", str(extended)) == 0

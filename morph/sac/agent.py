@@ -6,7 +6,8 @@ the networks except for their ``.output_layer`` (fine-tuning). One update on a :
 
 * critic target ``y = r + gamma * (1 - terminated) * (min_j Q'_j(s', a') - alpha_b log pi(a'|s'))``
   with ``a' ~ pi(.|s')``: a time-limit step (``truncated``) still bootstraps, a success
-  (``terminated``) does not;
+  (``terminated``) does not; with n-step transitions (``sac.n_step``) ``r`` is the m-step return
+  and ``gamma`` is the batch's ``discount = gamma ** m``;
 * critic loss ``L(Q_1(s, a), y) + L(Q_2(s, a), y)`` with ``L`` MSE (default) or Huber, one Adam
   over both critics;
 * actor loss ``mean(alpha_b log pi(a~|s) - min_j Q_j(s, a~))`` with ``a~ ~ pi(.|s)``
@@ -253,6 +254,8 @@ class SACAgent:
         )  # [B]
         soft_v = q_next - alpha * nxt.log_prob  # [B]
         not_done = (~batch.terminated).to(soft_v.dtype)  # [B]; truncation still bootstraps
+        if batch.discount is not None:  # m-step transitions: r is the m-step return
+            return batch.reward + batch.discount * not_done * soft_v  # [B]
         return batch.reward + self.config.gamma * not_done * soft_v  # [B]
 
     def _critic_terms(

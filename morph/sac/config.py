@@ -104,6 +104,12 @@ class SACConfig:
     ``compile``) and did not change what it learned; it does not help the other backbones (their
     small products get slower in bf16). Figures: ``docs/benchmarks.md`` ("Training throughput")."""
 
+    n_step: int = 1
+    """Bootstrap from the state ``n`` steps ahead (:mod:`morph.nstep`): a stored transition's
+    reward is ``sum_{j<m} gamma^j r_{t+j}`` and its target discount ``gamma^m``, with ``m = n``
+    except at an episode's end, where ``m`` is the steps left. A success ends the sum and is not
+    bootstrapped; a time limit is, from the final state. ``1``: plain one-step SAC."""
+
     her_future_k: int = 0
     """Hindsight relabelling of the reach task (:mod:`morph.her`): when an arm's episode ends,
     each of its transitions is stored again this many times, each time with the goal moved to a
@@ -139,6 +145,7 @@ class SACConfig:
             ("learning_starts", 0),
             ("target_update_interval", 1),
             ("her_future_k", 0),
+            ("n_step", 1),
         ):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool):

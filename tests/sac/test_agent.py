@@ -323,3 +323,17 @@ def test_bad_construction_raises_clear_errors():
         SACAgent(object(), SPEC)
     with pytest.raises(ValueError, match="seed must be an int"):
         SACAgent(LinkMLPBackbone, SPEC, seed=-1)
+
+
+def test_the_target_bootstraps_with_the_batch_discount() -> None:
+    agent = SACAgent("gru", SPEC, "tiny", SACConfig(gamma=0.9), seed=0)
+    batch = make_batch([1, 2, 3, 2], seed=4, terminated=[False, True, False, False])
+    noise = torch.zeros(4, SPEC.n_max)
+    alpha = torch.full((4,), 0.1)
+    one_step = agent._target(batch, noise, alpha)
+    as_gamma = agent._target(batch._replace(discount=torch.full((4,), 0.9)), noise, alpha)
+    torch.testing.assert_close(as_gamma, one_step)
+    squared = agent._target(batch._replace(discount=torch.full((4,), 0.81)), noise, alpha)
+    soft_v = (one_step - batch.reward) / 0.9
+    torch.testing.assert_close(squared, batch.reward + 0.81 * soft_v)
+    assert squared[1] == batch.reward[1]  # a success is not bootstrapped
