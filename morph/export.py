@@ -1,0 +1,113 @@
+"""Policy-only files: ``python -m morph.export RUN_OR_CHECKPOINT --out policy.pt``.
+
+A training checkpoint holds the actor, both critics, their targets, the optimisers, the replay
+buffer and every random state: megabytes to gigabytes. A policy file holds only what acting
+needs, the actor's weights and how to rebuild it (backbone, its config, the data sizes), written
+like a checkpoint (atomically, loadable with ``torch.load(weights_only=True)``), so a trained
+agent can be shared, committed beside its results, and loaded with :func:`load_policy`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from morph.backbones import get_backbone
+from morph.backbones.base import BackboneSpec
+from morph.checkpoint import load_checkpoint, save_checkpoint
+from morph.layout import VecObs
+from morph.run_dir import CHECKPOINT_FILE
+from morph.sac.distributions import deterministic_action
+
+POLICY_FORMAT: str = "morph-policy"
+"""The ``kind`` of a policy file (a training checkpoint has none)."""
+
+Policy = Callable[[VecObs], np.ndarray]
+"""Padded observations ``[K, N_max, ...]`` -> deterministic unit actions ``[K, N_max]``."""
+
+
+def policy_payload(ckpt: dict[str, Any], source: str) -> dict[str, Any]:
+    """The policy file's content, from a loaded training checkpoint."""
+    agent = ckpt["agent"]
+    return {
+        "kind": POLICY_FORMAT,
+        "backbone": agent["backbone"],
+        "backbone_config": agent["backbone_config"],
+        "spec": agent["spec"],
+        "actor": {k: v.detach().cpu().clone() for k, v in agent["actor"].items()},
+        "source": {
+            "checkpoint": source,
+            "step": int(ckpt.get("step", 0)),
+            "train_config": ckpt.get("train_config"),
+        },
+    }
+
+
+def export_policy(source: str | Path, out: str | Path) -> Path:
+    """Write the policy of ``source`` (a run directory or checkpoint) to ``out``; returns ``out``."""
+    path = Path(source)
+    if path.is_dir():
+        path = path / CHECKPOINT_FILE
+    ckpt = load_checkpoint(path)
+    if ckpt.get("kind") == POLICY_FORMAT:
+        raise ValueError(f"{path} is already a policy file")
+    save_checkpoint(out, policy_payload(ckpt, str(path)))
+    return Path(out)
+
+
+def load_policy(path: str | Path, device: str = "cpu") -> Policy:
+    """The deterministic policy (``tanh`` of the actor's mean) of a policy file or a checkpoint.
+
+    The returned function takes a :class:`morph.layout.VecObs` with ``N <= spec.n_max`` (any ``N``
+    for backbones without a fixed width) and returns unit actions; multiply by
+    :data:`morph.morphology.THETA_MAX` for radians.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / CHECKPOINT_FILE
+    data = load_checkpoint(p)
+    if data.get("kind") != POLICY_FORMAT:
+        data = policy_payload(data, str(p))
+    backbone = get_backbone(data["backbone"])
+    config_cls = type(backbone.presets["default"])
+    names = {f.name for f in dataclasses.fields(config_cls)}
+    config = config_cls(**{k: v for k, v in data["backbone_config"].items() if k in names})
+    actor = backbone.build_actor(BackboneSpec(**data["spec"]), config)
+    actor.load_state_dict(data["actor"])
+    actor.to(device).eval()
+
+    @torch.no_grad()
+    def policy(obs: VecObs) -> np.ndarray:
+        tokens = torch.as_tensor(obs.tokens, dtype=torch.float32, device=device)  # [K, N, F]
+        mask = torch.as_tensor(obs.mask, device=device)  # [K, N]
+        globals_ = torch.as_tensor(obs.globals, dtype=torch.float32, device=device)  # [K, G]
+        mean, _ = actor(tokens, mask, globals_)  # [K, N]
+        return deterministic_action(mean, mask).cpu().numpy()  # [K, N]
+
+    return policy
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m morph.export``."""
+    p = argparse.ArgumentParser(prog="python -m morph.export", description=__doc__.split("\n\n")[0])
+    p.add_argument("source", type=Path, help="a run directory or a checkpoint file")
+    p.add_argument("--out", type=Path, required=True, help="the policy file to write")
+    args = p.parse_args(argv)
+    try:
+        out = export_policy(args.source, args.out)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"morph.export: error: {err}", file=sys.stderr)
+        return 2
+    print(f"morph.export: wrote {out} ({out.stat().st_size:,} bytes)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,68 @@
+"""Keep what finished runs leave: ``python -m morph.sweep.collect ROOT --out docs/results/runs``.
+
+For every run under ``ROOT`` that has finished (``done.json``), copy its small artifacts into the
+same relative place under ``--out`` (``config.json``, ``metrics.csv``, ``eval.csv``, ``done.json``,
+``sweep.json``) and write its policy-only weights, ``policy.pt`` (:mod:`morph.export`): what
+``python -m analysis.report`` needs to rebuild every figure and table, and an agent to start from,
+without the checkpoints and replay buffers. Runs already collected with the same ``done.json``
+are left as they are, so the command can run after every finished run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from pathlib import Path
+
+from morph.export import export_policy
+from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE, DONE_FILE, EVAL_FILE, METRICS_FILE
+
+ARTIFACTS: tuple[str, ...] = (CONFIG_FILE, METRICS_FILE, EVAL_FILE, DONE_FILE, "sweep.json")
+"""The files copied from each finished run (those present)."""
+
+POLICY_FILE: str = "policy.pt"
+"""The policy-only weights written beside them."""
+
+
+def collect(root: Path, out: Path) -> list[Path]:
+    """Collect every finished run under ``root`` into ``out``; returns the run dirs written."""
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root} is not a directory of runs")
+    written = []
+    for done in sorted(root.rglob(DONE_FILE)):
+        run = done.parent
+        dest = out / run.relative_to(root)
+        if (dest / DONE_FILE).exists() and (dest / DONE_FILE).read_bytes() == done.read_bytes():
+            continue
+        dest.mkdir(parents=True, exist_ok=True)
+        for name in ARTIFACTS:
+            if (run / name).exists():
+                shutil.copy2(run / name, dest / name)
+        if (run / CHECKPOINT_FILE).exists():
+            export_policy(run / CHECKPOINT_FILE, dest / POLICY_FILE)
+        written.append(dest)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m morph.sweep.collect``."""
+    p = argparse.ArgumentParser(
+        prog="python -m morph.sweep.collect", description=__doc__.split("\n\n")[0]
+    )
+    p.add_argument("root", type=Path, help="a sweep's run root (or any directory of runs)")
+    p.add_argument("--out", type=Path, required=True, help="where the artifacts go")
+    args = p.parse_args(argv)
+    try:
+        written = collect(args.root, args.out)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"morph.sweep.collect: error: {err}", file=sys.stderr)
+        return 2
+    for dest in written:
+        print(f"collected {dest}")
+    print(f"morph.sweep.collect: {len(written)} run(s) collected into {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
