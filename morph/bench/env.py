@@ -42,9 +42,9 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-import pybullet as p
 
 from morph.envs import physics
+from morph.envs.bullet import p
 from morph.envs.kinematics import batched_link_points, link_points
 from morph.envs.reacher import PlanarReacherEnv
 from morph.envs.vector import LAYOUTS, MultiMorphologyVectorEnv

@@ -34,8 +34,7 @@ import sys
 import tempfile
 from collections.abc import Iterator, Sequence
 
-import pybullet as p
-
+from morph.envs.bullet import p
 from morph.morphology import Morphology
 from morph.urdf import joint_efforts, render_urdf, urdf_path
 

@@ -18,9 +18,9 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
-import pybullet as p
 
 from morph.envs import physics
+from morph.envs.bullet import p
 from morph.envs.task import HORIZON, ReachEpisode, check_action, goal_side
 from morph.morphology import THETA_MAX, Morphology, parse_spec
 
