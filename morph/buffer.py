@@ -54,9 +54,8 @@ class Batch(NamedTuple):
 
     def to(self, device: torch.device | str, non_blocking: bool = False) -> Batch:
         """The same batch on ``device``."""
-        return Batch(
-            *(None if t is None else t.to(device, non_blocking=non_blocking) for t in self)
-        )
+        moved = [None if t is None else t.to(device, non_blocking=non_blocking) for t in self]
+        return Batch(*moved)  # type: ignore[arg-type]
 
 
 _FIELDS: tuple[str, ...] = Batch._fields[:-1]

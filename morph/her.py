@@ -250,4 +250,6 @@ class Hindsight:
         records = state["records"]
         assert isinstance(records, list)
         self.records = [EpisodeRecord.from_state(r) for r in records]
-        self.rng.bit_generator.state = state["rng"]
+        rng = state["rng"]
+        assert isinstance(rng, dict)
+        self.rng.bit_generator.state = rng
