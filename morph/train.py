@@ -203,7 +203,10 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             )
         sac_over.append(f"compile={str(args.compile).lower()}")
     elif not explicit:
-        if auto_compile(args.backbone, total_steps, args.device):
+        crossq = any(
+            o.partition("=")[0].strip() == "critic_mode" and "crossq" in o for o in sac_over
+        )  # (CrossQ's update is not compiled)
+        if not crossq and auto_compile(args.backbone, total_steps, args.device):
             # Recorded in the run's config, so that a resumed or extended run keeps the decision.
             sac_over.append("compile=true")
     tags = []

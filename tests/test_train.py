@@ -448,3 +448,18 @@ def test_max_wall_time_stops_early_and_still_evaluates(tmp_path: Path) -> None:
     assert 0 < done["step"] < 10_000_000 and done["wall_time"] >= 1
     assert (run / EVAL_FILE).exists()
     assert _train(tmp_path, "--max-wall-time", "-1", "--run-dir", str(tmp_path / "bad")) == 2
+
+
+def test_crossq_run_trains_and_is_not_auto_compiled(tmp_path: Path, with_compiler) -> None:
+    run = tmp_path / "run"
+    args = ["--backbone", "gru", "--envs", "env4", "--eval-envs", "env4", "--total-steps", "300",
+            "--set", "sac.critic_mode=crossq", "--set", "backbone.critic_layer_norm=false",
+            "--set", "backbone.critic_batch_renorm=true", "--run-dir", str(run)]  # fmt: skip
+    config = train.config_from_args(
+        train.build_parser().parse_args([*args, "--total-steps", "50000"])
+    )
+    assert not any(o.startswith("compile=") for o in config.sac_overrides)
+    assert _train(tmp_path, *args) == 0
+    saved = json.loads((run / CONFIG_FILE).read_text())
+    assert saved["sac"]["critic_mode"] == "crossq"
+    assert saved["backbone_config"]["critic_batch_renorm"] is True

@@ -35,6 +35,7 @@ from morph.backbones.base import BackboneSpec, check_config, check_inputs, check
 from morph.backbones.layers import (
     POSITION_DIM,
     Q_AGGREGATES,
+    check_critic_norm,
     gru_step,
     link_position_features,
     make_mlp,
@@ -56,11 +57,14 @@ class GNNConfig:
     critic_layer_norm: bool = True
     """``LayerNorm`` after every hidden ``Linear`` of the critic's Q MLP (see
     :attr:`morph.backbones.mlp.MLPConfig.critic_layer_norm` for why it is on by default)."""
+    critic_batch_renorm: bool = False
+    """Batch renormalisation instead, after every hidden ``Linear`` of the critic's Q MLP: the
+    critics of CrossQ (``sac.critic_mode="crossq"``), which needs it (and
+    ``critic_layer_norm=false``)."""
 
     def __post_init__(self) -> None:
         check_positive(hidden=self.hidden, rounds=self.rounds)
-        if not isinstance(self.critic_layer_norm, bool):
-            raise ValueError(f"critic_layer_norm must be a bool; got {self.critic_layer_norm!r}")
+        check_critic_norm(self)
         if isinstance(self.head_layers, bool) or not isinstance(self.head_layers, int):
             raise ValueError(f"head_layers must be an int >= 0; got {self.head_layers!r}")
         if self.head_layers < 0:
@@ -217,6 +221,7 @@ class GNNCritic(nn.Module):
             config.head_layers,
             1,
             layer_norm=config.critic_layer_norm,
+            batch_renorm=config.critic_batch_renorm,
         )
 
     @property

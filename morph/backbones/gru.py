@@ -37,7 +37,13 @@ import torch.nn.functional as F
 from torch import nn
 
 from morph.backbones.base import BackboneSpec, check_config, check_inputs, check_positive
-from morph.backbones.layers import broadcast_globals, gru_step, make_mlp, mask_links
+from morph.backbones.layers import (
+    broadcast_globals,
+    check_critic_norm,
+    gru_step,
+    make_mlp,
+    mask_links,
+)
 
 
 @dataclass(frozen=True)
@@ -60,6 +66,10 @@ class GRUConfig:
     the TD targets (the first +250 success bonuses) can blow up. On by default: without it, success
     on ``env4`` rose to 10-20 % and collapsed to 0-4 % once the first bonuses entered the buffer;
     with it, the ``mlp`` reached 90 % at 55k steps (seed 0, ``docs/learning.md``)."""
+    critic_batch_renorm: bool = False
+    """Batch renormalisation instead, after every hidden ``Linear`` of the critic's MLP: the
+    critics of CrossQ (``sac.critic_mode="crossq"``), which needs it (and
+    ``critic_layer_norm=false``)."""
 
     def __post_init__(self) -> None:
         check_positive(
@@ -67,8 +77,7 @@ class GRUConfig:
         )
         if not isinstance(self.bidirectional, bool):
             raise ValueError(f"bidirectional must be a bool; got {self.bidirectional!r}")
-        if not isinstance(self.critic_layer_norm, bool):
-            raise ValueError(f"critic_layer_norm must be a bool; got {self.critic_layer_norm!r}")
+        check_critic_norm(self)
 
 
 def _scan(
@@ -205,6 +214,7 @@ class GRUCritic(nn.Module):
             config.mlp_layers,
             1,
             layer_norm=config.critic_layer_norm,
+            batch_renorm=config.critic_batch_renorm,
         )
 
     @property

@@ -2,16 +2,26 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 
 def make_mlp(
-    in_dim: int, hidden: int, n_layers: int, out_dim: int | None, *, layer_norm: bool = False
+    in_dim: int,
+    hidden: int,
+    n_layers: int,
+    out_dim: int | None,
+    *,
+    layer_norm: bool = False,
+    batch_renorm: bool = False,
 ) -> nn.Sequential:
     """``n_layers`` blocks of ``Linear -> ReLU`` (in place) of width ``hidden``, then an optional
-    output layer. With ``layer_norm`` each block is ``Linear -> LayerNorm -> ReLU``.
+    output layer. With ``layer_norm`` each block is ``Linear -> LayerNorm -> ReLU``; with
+    ``batch_renorm``, ``Linear -> BatchRenorm1d -> ReLU`` (the critics of CrossQ, whose layer is
+    :func:`batch_renorm_layer`).
 
     Args:
         in_dim: input features.
@@ -21,6 +31,8 @@ def make_mlp(
             hidden activation (a trunk).
         layer_norm: normalise every hidden layer's pre-activations (``nn.LayerNorm``, learned
             scale and shift), which keeps a critic's features bounded when its targets jump.
+        batch_renorm: normalise them over the batch instead (batch renormalisation); the input
+            must be ``[rows, features]``, one row per sample (or per real link).
 
     Returns:
         The ``nn.Sequential``; with ``n_layers == 0`` and ``out_dim is None``, the identity.
@@ -32,13 +44,45 @@ def make_mlp(
         # (one allocation and one pass over memory less per layer; about 3 % of a SAC update of
         # the mlp backbone, measured with morph.bench train on the 2-core build machine).
         layers.append(nn.Linear(width, hidden))
+        if layer_norm and batch_renorm:
+            raise ValueError("make_mlp: choose layer_norm or batch_renorm, not both")
         if layer_norm:
             layers.append(nn.LayerNorm(hidden))
+        if batch_renorm:
+            layers.append(batch_renorm_layer(hidden))
         layers.append(nn.ReLU(inplace=True))
         width = hidden
     if out_dim is not None:
         layers.append(nn.Linear(width, out_dim))
     return nn.Sequential(*layers)
+
+
+def batch_renorm_layer(features: int) -> nn.Module:
+    """Batch renormalisation (Ioffe 2017) over ``[rows, features]``, as CrossQ's critics use it:
+    ``sb3_contrib``'s ``BatchRenorm1d`` with its defaults (batch statistics for a warm-up, then
+    the running ones, corrected). It needs the ``crossq`` extra (``pip install morph[crossq]``)."""
+    try:
+        from sb3_contrib.common.torch_layers import BatchRenorm1d
+    except ImportError:
+        raise ValueError(
+            "critic_batch_renorm needs sb3-contrib's BatchRenorm1d: pip install -e '.[crossq]'"
+        ) from None
+    return BatchRenorm1d(features)
+
+
+def check_critic_norm(config: Any) -> None:
+    """Validate a backbone config's ``critic_layer_norm`` and ``critic_batch_renorm`` flags: both
+    bools, at most one of them on."""
+    layer = config.critic_layer_norm
+    batch = config.critic_batch_renorm
+    for name, value in (("critic_layer_norm", layer), ("critic_batch_renorm", batch)):
+        if not isinstance(value, bool):
+            raise ValueError(f"{name} must be a bool; got {value!r}")
+    if layer and batch:
+        raise ValueError(
+            "critic_layer_norm and critic_batch_renorm are exclusive: a CrossQ critic "
+            "(critic_batch_renorm=true) needs critic_layer_norm=false"
+        )
 
 
 def gru_step(

@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from morph.backbones.base import BackboneSpec, check_config, check_inputs, check_positive
-from morph.backbones.layers import make_mlp, mask_links
+from morph.backbones.layers import check_critic_norm, make_mlp, mask_links
 
 
 @dataclass(frozen=True)
@@ -37,11 +37,14 @@ class MLPConfig:
     the TD targets (the first +250 success bonuses) can blow up. On by default: without it, success
     on ``env4`` rose to 10-20 % and collapsed to 0-4 % once the first bonuses entered the buffer;
     with it, the ``mlp`` reached 90 % at 55k steps (seed 0, ``docs/learning.md``)."""
+    critic_batch_renorm: bool = False
+    """Batch renormalisation instead, after every hidden ``Linear`` of the critic's MLP: the
+    critics of CrossQ (``sac.critic_mode="crossq"``), which needs it (and
+    ``critic_layer_norm=false``)."""
 
     def __post_init__(self) -> None:
         check_positive(hidden=self.hidden, layers=self.layers)
-        if not isinstance(self.critic_layer_norm, bool):
-            raise ValueError(f"critic_layer_norm must be a bool; got {self.critic_layer_norm!r}")
+        check_critic_norm(self)
 
 
 def _pad_links(x: torch.Tensor, n_max: int) -> torch.Tensor:
@@ -103,7 +106,12 @@ class MLPCritic(nn.Module):
         self.spec = spec
         in_dim = spec.n_max * (spec.token_dim + 2) + spec.global_dim
         self.trunk = make_mlp(
-            in_dim, config.hidden, config.layers, out_dim=None, layer_norm=config.critic_layer_norm
+            in_dim,
+            config.hidden,
+            config.layers,
+            out_dim=None,
+            layer_norm=config.critic_layer_norm,
+            batch_renorm=config.critic_batch_renorm,
         )
         self.head = nn.Linear(config.hidden, 1)
 

@@ -33,6 +33,7 @@ from morph.backbones.layers import (
     POSITION_DIM,
     Q_AGGREGATES,
     broadcast_globals,
+    check_critic_norm,
     link_position_features,
     make_mlp,
     mask_links,
@@ -68,6 +69,10 @@ class TransformerConfig:
     """``LayerNorm`` after every hidden ``Linear`` of the critic's Q MLP (see
     :attr:`morph.backbones.mlp.MLPConfig.critic_layer_norm` for why it is on by default; the
     encoder itself is pre-norm with a final ``LayerNorm``)."""
+    critic_batch_renorm: bool = False
+    """Batch renormalisation instead, after every hidden ``Linear`` of the critic's Q MLP (with ``q_aggregate="mean"``: a per-link head would normalise over padded links): the
+    critics of CrossQ (``sac.critic_mode="crossq"``), which needs it (and
+    ``critic_layer_norm=false``)."""
 
     def __post_init__(self) -> None:
         check_positive(d_model=self.d_model, layers=self.layers, heads=self.heads, ff=self.ff)
@@ -83,8 +88,12 @@ class TransformerConfig:
             raise ValueError(f"head_layers must be an int >= 0; got {self.head_layers!r}")
         if self.q_aggregate not in Q_AGGREGATES:
             raise ValueError(f"q_aggregate must be one of {Q_AGGREGATES}; got {self.q_aggregate!r}")
-        if not isinstance(self.critic_layer_norm, bool):
-            raise ValueError(f"critic_layer_norm must be a bool; got {self.critic_layer_norm!r}")
+        check_critic_norm(self)
+        if self.critic_batch_renorm and self.q_aggregate != "mean":
+            raise ValueError(
+                "critic_batch_renorm needs q_aggregate='mean' (a per-link Q head would normalise "
+                f"over padded links); got q_aggregate={self.q_aggregate!r}"
+            )
 
 
 class LinkEncoder(nn.Module):
@@ -171,6 +180,7 @@ class TransformerCritic(nn.Module):
             config.head_layers,
             1,
             layer_norm=config.critic_layer_norm,
+            batch_renorm=config.critic_batch_renorm,
         )
 
     @property

@@ -160,6 +160,10 @@ class SACAgent:
         does nothing."""
         self._critic_terms_fn = self._critic_terms
         self._actor_terms_fn = self._actor_terms
+        if config.critic_mode == "crossq":
+            _check_crossq_critics(self.critics[0], self.backbone_name)
+            self._critic_terms_fn = self._crossq_critic_terms
+            self.critics.eval()  # running statistics, except in the critic loss's joint pass
         if config.compile:
             # Compiled lazily, at the first call; the noise is drawn outside (a torch.Generator
             # argument would break the graph).
@@ -273,6 +277,38 @@ class SACAgent:
             loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
         return loss, 0.5 * (q1.detach().mean() + q2.detach().mean())
 
+    def _crossq_critic_terms(
+        self, batch: Batch, noise: torch.Tensor, alpha: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """CrossQ's critic loss (``config.critic_mode``): ``(s, a)`` and ``(s', a')`` through each
+        critic in one pass in training mode, the target from that pass's ``Q(s', a')``."""
+        with torch.no_grad():
+            mean, log_std = self.policy(batch.next_tokens, batch.mask, batch.next_globals)
+            nxt = sample_masked_tanh_gaussian(mean, log_std, batch.mask, noise=noise)
+        b = batch.reward.shape[0]
+        actions = torch.where(batch.mask, batch.actions, batch.actions.new_zeros(()))  # [B, N]
+        tokens = torch.cat((batch.tokens, batch.next_tokens))  # [2B, N, F]
+        mask = torch.cat((batch.mask, batch.mask))  # [2B, N]
+        globals_ = torch.cat((batch.globals, batch.next_globals))  # [2B, G]
+        both = torch.cat((actions, nxt.action))  # [2B, N]
+        self.critics.train()
+        try:
+            q1, q1_next = self.critics[0](tokens, mask, globals_, both).split(b)  # [B] x2
+            q2, q2_next = self.critics[1](tokens, mask, globals_, both).split(b)  # [B] x2
+        finally:
+            self.critics.eval()
+        with torch.no_grad():
+            soft_v = torch.minimum(q1_next, q2_next) - alpha * nxt.log_prob  # [B]
+            not_done = (~batch.terminated).to(soft_v.dtype)  # [B]
+            discount = self.config.gamma if batch.discount is None else batch.discount
+            y = batch.reward + discount * not_done * soft_v  # [B]
+        if self.config.critic_loss == "huber":
+            delta = self.config.huber_delta
+            loss = F.huber_loss(q1, y, delta=delta) + F.huber_loss(q2, y, delta=delta)
+        else:
+            loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
+        return loss, 0.5 * (q1.detach().mean() + q2.detach().mean())
+
     def _actor_terms(
         self, batch: Batch, noise: torch.Tensor, alpha: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -338,7 +374,8 @@ class SACAgent:
             alpha_loss = self.alpha.update(log_prob, n_real, batch.group)
         self.num_updates += 1
         with timer.section("target update"):
-            if self.num_updates % self.config.target_update_interval == 0:
+            crossq = self.config.critic_mode == "crossq"  # (no target critics to update)
+            if not crossq and self.num_updates % self.config.target_update_interval == 0:
                 polyak_update(self.critics, self.target_critics, self.config.tau)
         return UpdateStats(
             critic_loss=critic_loss.detach(),
@@ -625,6 +662,17 @@ def _params_of(optimizer: torch.optim.Optimizer) -> list[torch.Tensor]:
     return [p for group in optimizer.param_groups for p in group["params"]]
 
 
+def _check_crossq_critics(critic: nn.Module, backbone: str) -> None:
+    """CrossQ needs critics that batch-renormalise (and no LayerNorm in their Q layers)."""
+    names = {type(m).__name__ for m in critic.modules()}
+    if "BatchRenorm1d" not in names:
+        raise ValueError(
+            f"sac.critic_mode=crossq needs critics with batch renormalisation; backbone "
+            f"{backbone!r} built one without: --set backbone.critic_batch_renorm=true "
+            "--set backbone.critic_layer_norm=false"
+        )
+
+
 def _output_params(module: nn.Module, what: str, backbone: str) -> set[int]:
     """Ids of the parameters of ``module.output_layer``, checked to be the module's own."""
     layer = getattr(module, "output_layer", None)
@@ -665,9 +713,14 @@ def _derive_seeds(seed: int | None) -> tuple[int | None, int | None]:
 
 def _saved_backbone_config(saved: dict[str, Any] | None, config_cls: type) -> dict[str, Any] | None:
     """A checkpoint's backbone config, brought up to date: checkpoints written before
-    ``critic_layer_norm`` existed (it is now True by default) had critics without LayerNorm."""
-    if saved is None or "critic_layer_norm" in saved:
+    ``critic_layer_norm`` existed (it is now True by default) had critics without LayerNorm, and
+    those written before ``critic_batch_renorm`` existed had none of it."""
+    if saved is None:
         return saved
-    if "critic_layer_norm" not in {f.name for f in dataclasses.fields(config_cls)}:
-        return saved
-    return {**saved, "critic_layer_norm": False}
+    names = {f.name for f in dataclasses.fields(config_cls)}
+    upgraded = dict(saved)
+    if "critic_layer_norm" in names and "critic_layer_norm" not in saved:
+        upgraded["critic_layer_norm"] = False
+    if "critic_batch_renorm" in names and "critic_batch_renorm" not in saved:
+        upgraded["critic_batch_renorm"] = False
+    return upgraded

@@ -22,6 +22,9 @@ ALPHA_MODES: tuple[str, ...] = ("auto-shared", "auto-per-group", "fixed")
 
 CriticLoss = Literal["mse", "huber"]
 CRITIC_LOSSES: tuple[str, ...] = ("mse", "huber")
+
+CriticMode = Literal["polyak", "crossq"]
+CRITIC_MODES: tuple[str, ...] = ("polyak", "crossq")
 """Accepted values of :attr:`SACConfig.critic_loss`."""
 
 MatmulPrecision = Literal["highest", "high", "medium"]
@@ -88,6 +91,16 @@ class SACConfig:
     collapsing learning (``mlp`` on ``env4``, seed 0: 60.5 % vs 0-4 % at 50-60k steps); the
     LayerNorm critics of the default presets (``critic_layer_norm``) did better with MSE (91.5 %),
     and worse with Huber (``docs/learning.md``)."""
+
+    critic_mode: CriticMode = "polyak"
+    """How the TD target is bootstrapped. ``"polyak"``: from target critics that trail the
+    critics by Polyak averaging (``tau``, ``target_update_interval``), as in SAC.
+    ``"crossq"`` (Bhatt et al., ICLR 2024): no target critics; the critics, which must
+    batch-renormalise their hidden layers (``--set backbone.critic_batch_renorm=true
+    --set backbone.critic_layer_norm=false``), see ``(s, a)`` and ``(s', a')`` in one joint
+    forward pass, so that both share the batch statistics, and the target is that pass's
+    ``Q(s', a')`` without gradient. The actor's loss reads the critics in evaluation mode (running
+    statistics). Not with ``compile``."""
 
     huber_delta: float = 1.0
     """Where the Huber loss turns from quadratic to linear, in units of Q."""
@@ -164,6 +177,13 @@ class SACConfig:
         if self.critic_loss not in CRITIC_LOSSES:
             raise ValueError(
                 f"critic_loss must be one of {CRITIC_LOSSES}; got {self.critic_loss!r}"
+            )
+        if self.critic_mode not in CRITIC_MODES:
+            raise ValueError(f"critic_mode must be one of {CRITIC_MODES}; got {self.critic_mode!r}")
+        if self.critic_mode == "crossq" and self.compile:
+            raise ValueError(
+                "critic_mode='crossq' does not support compile=true (its critics switch between "
+                "training and evaluation mode within an update): use --no-compile"
             )
         _check_real("huber_delta", self.huber_delta)
         if not self.huber_delta > 0.0:

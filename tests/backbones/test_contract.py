@@ -41,6 +41,14 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gru-plain-critic": ("gru", {"critic_layer_norm": False}),
     "gnn-plain-critic": ("gnn", {"critic_layer_norm": False}),
     "transformer-plain-critic": ("transformer", {"critic_layer_norm": False}),
+    **{
+        f"{name}-crossq-critic": (name, {"critic_layer_norm": False, "critic_batch_renorm": True})
+        for name in ("mlp", "gru", "gnn", "transformer")
+    },
+    "gnn-sum-crossq-critic": (
+        "gnn",
+        {"q_aggregate": "sum", "critic_layer_norm": False, "critic_batch_renorm": True},
+    ),
 }
 
 CASES = [pytest.param(name, {}, id=name) for name in BACKBONES] + [
@@ -56,10 +64,17 @@ def tiny(backbone: Any, **overrides: Any) -> Any:
 def build(
     backbone: Any, role: str, spec: BackboneSpec, config: Any, seed: int = 0, double: bool = True
 ) -> nn.Module:
-    """A freshly initialised actor or critic (float64 unless ``double=False``)."""
+    """A freshly initialised actor or critic (float64 unless ``double=False``).
+
+    A batch-renormalising (CrossQ) critic is built in evaluation mode: only there is it a function
+    of each sample alone; in training mode its batch statistics are the state that the SAC core's
+    joint pass updates (``tests/sac/test_crossq.py``).
+    """
     torch.manual_seed(seed)
     builder = backbone.build_actor if role == "actor" else backbone.build_critic
     module = builder(spec, config)
+    if getattr(config, "critic_batch_renorm", False):
+        module.eval()
     return module.double() if double else module
 
 
