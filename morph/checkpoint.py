@@ -23,6 +23,7 @@ import pickle
 import random
 import re
 import tempfile
+import warnings
 import zipfile
 from collections import OrderedDict
 from collections.abc import Mapping
@@ -36,6 +37,9 @@ FORMAT_VERSION: int = 1
 """Version of the payload layout; bumped when a reader of the old layout would misread the new."""
 
 _SCALARS = (bool, int, float, str, type(None))
+
+_UNSAFE_GLOBAL = re.compile(r"unsupported (?:global: )?GLOBAL (\S+)", re.IGNORECASE)
+"""Where torch's weights_only refusal names the global (class or function) a file asks for."""
 
 
 def save_checkpoint(path: str | os.PathLike[str], payload: Mapping[str, Any]) -> None:
@@ -90,15 +94,20 @@ def load_checkpoint(
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist (or is not a file)")
     try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            # torch warns about the pickle protocol of files it did not write; the error says more
+            warnings.filterwarnings("ignore", message=".*pickle protocol", category=UserWarning)
+            data = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
-        # torch reports both a disallowed class and garbage bytes as "Weights only load failed";
-        # only the former names an "Unsupported global".
-        match = re.search(r"Unsupported global: GLOBAL (\S+)", str(err))
+        # torch reports both a disallowed global and garbage bytes as "Weights only load failed";
+        # only the former names the global ("Unsupported global: GLOBAL x" for a class outside
+        # the allow-list, "unsupported GLOBAL x whose module x is blocked" for os, builtins...).
+        match = _UNSAFE_GLOBAL.search(str(err))
         if match:
             raise ValueError(
-                f"checkpoint {path} holds a {match.group(1)} object, which safe (weights_only) "
-                "loading refuses; it was not written by morph.checkpoint.save_checkpoint"
+                f"checkpoint {path} holds code or objects that morph will not load (it refers to "
+                f"{match.group(1)}): a morph checkpoint holds only tensors, numbers, strings and "
+                "containers of them"
             ) from None
         raise ValueError(
             f"checkpoint {path} is truncated or corrupt (not a torch.save file morph can read): "
@@ -246,11 +255,19 @@ def _fsync_dir(directory: Path) -> None:
 
 
 def _first_line(err: BaseException) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__
+    lines = [line.strip() for line in str(err).splitlines() if _plain_line(line)]
+    return lines[0] if lines else type(err).__name__
 
 
 def _detail(err: BaseException) -> str:
-    """The informative line of a weights_only unpickling error (torch puts it near the end)."""
+    """The informative line of a weights_only unpickling error (torch puts it near the end),
+    without torch's advice to load with ``weights_only=False``, which morph never gives."""
     match = re.search(r"WeightsUnpickler error:\s*(.+)", str(err))
-    return match.group(1).strip() if match else _first_line(err)
+    if match and _plain_line(match.group(1)):
+        return match.group(1).strip()
+    return _first_line(err)
+
+
+def _plain_line(line: str) -> bool:
+    """A non-empty line of an error that does not talk about ``weights_only``."""
+    return bool(line.strip()) and "weights_only" not in line and "Weights only" not in line

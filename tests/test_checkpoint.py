@@ -94,7 +94,9 @@ def test_unsafe_payloads_are_refused_at_save_time(tmp_path):
     assert not path.exists()
     # A file holding objects weights_only refuses (written by plain torch.save) is reported so.
     torch.save({"format_version": FORMAT_VERSION, "backbone": "gru", "cfg": SACConfig()}, path)
-    with pytest.raises(ValueError, match=r"holds a morph.sac.config.SACConfig object, which safe"):
+    with pytest.raises(
+        ValueError, match=r"will not load \(it refers to morph.sac.config.SACConfig\)"
+    ):
         load_checkpoint(path)
 
 
