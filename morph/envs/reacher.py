@@ -87,6 +87,7 @@ class PlanarReacherEnv(gym.Env[np.ndarray, np.ndarray]):
         self._client = physics.connect()
         self._arm = physics.Arm(self._client, self.morphology)
         self._started = False
+        self._ended = False
         self._goal_body: int | None = None
         self._camera: tuple[list[float], list[float]] | None = None
 
@@ -128,6 +129,7 @@ class PlanarReacherEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         self._arm.reset(self._task.reset(self.np_random))
         self._started = True
+        self._ended = False
         if self._goal_body is not None:
             self._place_goal()
         return self._task.observation()
@@ -139,14 +141,21 @@ class PlanarReacherEnv(gym.Env[np.ndarray, np.ndarray]):
 
         Raises:
             ValueError: if ``action`` does not have shape ``(N,)`` or is not finite.
+            RuntimeError: before the first ``reset()``, and after a step that returned
+                ``terminated`` or ``truncated`` until the next ``reset()`` (stepping on would pay
+                the success reward again), as gymnasium's ``OrderEnforcing`` expects.
         """
         self._check_open()
         if not self._started:
             raise RuntimeError("call reset() before step()")
+        if self._ended:
+            raise RuntimeError("the episode has ended (terminated or truncated); call reset()")
         theta = check_action(action, self.n_links)
         self._arm.command(self._task.targets(theta, self.np_random))
         physics.step(self._client)
-        return self._task.update(self._arm.angles())
+        obs, reward, terminated, truncated, info = self._task.update(self._arm.angles())
+        self._ended = terminated or truncated
+        return obs, reward, terminated, truncated, info
 
     # --- rendering -------------------------------------------------------------------------------
 
