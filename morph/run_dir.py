@@ -8,6 +8,7 @@ A run directory holds::
     eval.csv          the final evaluation (see EVAL_COLUMNS), written by train and by evaluate
     checkpoint.pt     the latest checkpoint, replaced atomically (see morph.checkpoint)
     done.json         written last, atomically, when the run finished: its presence means done
+    run.lock          held by the one process working on the run (see morph.run_lock)
 
 ``metrics.csv`` columns: ``step`` (env steps over all arms so far), ``wall_time`` (seconds since the
 run first started, summed over resumes), ``morphology`` (a preset name or spec string, or ``all``
@@ -35,6 +36,9 @@ EVAL_FILE = "eval.csv"
 CHECKPOINT_FILE = "checkpoint.pt"
 DONE_FILE = "done.json"
 
+RUN_FILES: tuple[str, ...] = (CONFIG_FILE, METRICS_FILE, EVAL_FILE, CHECKPOINT_FILE, DONE_FILE)
+"""The files a training run writes atomically (through a temporary file beside each)."""
+
 METRIC_COLUMNS: tuple[str, ...] = ("step", "wall_time", "morphology", "metric", "value")
 EVAL_COLUMNS: tuple[str, ...] = (
     "morphology",
@@ -61,6 +65,32 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def temporary_files(run_dir: Path, names: Iterable[str] = RUN_FILES) -> list[Path]:
+    """The temporary files that atomic writes of ``names`` in ``run_dir`` left behind.
+
+    :func:`atomic_write_bytes` and :func:`morph.checkpoint.save_checkpoint` write
+    ``.<name>.<random>.tmp`` beside the target and remove it unless the process is killed during
+    the write; whoever holds the run's lock (:mod:`morph.run_lock`) may delete what is left.
+    """
+    run_dir = Path(run_dir)
+    found: list[Path] = []
+    for name in names:
+        found += sorted(p for p in run_dir.glob(f".{name}.*.tmp") if p.is_file())
+    return found
+
+
+def remove_temporary_files(run_dir: Path, names: Iterable[str] = RUN_FILES) -> list[Path]:
+    """Delete :func:`temporary_files`; returns those removed (call it holding the run's lock)."""
+    removed = []
+    for path in temporary_files(run_dir, names):
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            continue
+        removed.append(path)
+    return removed
 
 
 def atomic_write_json(path: Path, payload: Mapping[str, Any]) -> None:

@@ -53,8 +53,10 @@ from morph.run_dir import (
     MetricsWriter,
     atomic_write_json,
     read_json,
+    temporary_files,
     write_eval_csv,
 )
+from morph.run_lock import RUN_IN_USE_EXIT_CODE, RunInUse, RunLock
 from morph.sac import SACAgent, SACConfig, updates_due
 
 
@@ -582,39 +584,79 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m morph.train``."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.resume and args.run_dir is None:
+        parser.error("--resume needs --run-dir")
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     try:
         if args.resume:
-            if args.run_dir is None:
-                parser.error("--resume needs --run-dir")
-            saved = read_json(args.run_dir / CONFIG_FILE)
-            names = set(TrainConfig.__dataclass_fields__)
-            config = TrainConfig.from_json({k: v for k, v in saved.items() if k in names})
-            if not (args.run_dir / CHECKPOINT_FILE).exists():
-                raise ValueError(f"{args.run_dir} has no {CHECKPOINT_FILE} to resume from")
-            if args.total_steps is not None and args.total_steps != config.total_steps:
-                config = _extend(args.run_dir, config, saved, args.total_steps)
-            if (args.run_dir / DONE_FILE).exists():
-                print(f"{args.run_dir} has already finished ({DONE_FILE} exists)")
-                return 0
+            run_dir = args.run_dir
+            if not run_dir.is_dir():
+                raise FileNotFoundError(f"{run_dir} does not exist: there is no run to resume")
+            with RunLock(run_dir):
+                config = _resumed_config(args, run_dir)
+                if config is None:
+                    print(f"{run_dir} has already finished ({DONE_FILE} exists)")
+                    return 0
+                _remove_temporaries(run_dir)
+                trainer = Trainer(config, run_dir, progress=not args.no_progress)
+                results = trainer.run(resume=True)
         else:
             config = config_from_args(args)
-            if args.run_dir is not None and (args.run_dir / CONFIG_FILE).exists():
-                raise ValueError(
-                    f"{args.run_dir} already holds a run; pass --resume to continue it, or "
-                    "choose another --run-dir"
-                )
-        run_dir = args.run_dir or _default_run_dir(config)
-        trainer = Trainer(config, run_dir, progress=not args.no_progress)
-        results = trainer.run(resume=args.resume)
-    except (ValueError, FileNotFoundError) as err:
+            run_dir = args.run_dir or _default_run_dir(config)
+            trainer = Trainer(config, run_dir, progress=not args.no_progress)
+            run_dir.mkdir(parents=True, exist_ok=True)
+            with RunLock(run_dir):
+                if (run_dir / CONFIG_FILE).exists():
+                    raise ValueError(
+                        f"{run_dir} already holds a run; pass --resume to continue it, or "
+                        "choose another --run-dir"
+                    )
+                _remove_temporaries(run_dir)
+                results = trainer.run()
+    except RunInUse as err:
+        print(f"morph.train: {err}; skipped", file=sys.stderr)
+        return RUN_IN_USE_EXIT_CODE
+    except (ValueError, OSError) as err:
         print(f"morph.train: error: {err}", file=sys.stderr)
         return 2
     print(f"\nFinal evaluation ({config.final_eval_episodes} episodes per morphology, seeds 0..):")
     print(format_table(results))
     print(f"run directory: {run_dir}")
     return 0
+
+
+def _resumed_config(args: argparse.Namespace, run_dir: Path) -> TrainConfig | None:
+    """The config of the run in ``run_dir`` (extended to ``--total-steps``), or None when it has
+    finished; call it holding the run's lock."""
+    config_path = run_dir / CONFIG_FILE
+    saved = read_json(config_path)
+    names = set(TrainConfig.__dataclass_fields__)
+    try:
+        config = TrainConfig.from_json({k: v for k, v in saved.items() if k in names})
+    except ValueError as err:
+        raise ValueError(f"{config_path}: {err}") from None
+    if not (run_dir / CHECKPOINT_FILE).exists():
+        raise ValueError(f"{run_dir} has no {CHECKPOINT_FILE} to resume from")
+    if args.total_steps is not None and args.total_steps != config.total_steps:
+        config = _extend(run_dir, config, saved, args.total_steps)
+    if (run_dir / DONE_FILE).exists():
+        return None
+    return config
+
+
+def _remove_temporaries(run_dir: Path) -> None:
+    """Delete the temporary files of writes a killed run left (holding the run's lock)."""
+    found = temporary_files(run_dir)
+    size = sum(p.stat().st_size for p in found)
+    for path in found:
+        path.unlink(missing_ok=True)
+    if found:
+        print(
+            f"morph.train: removed {len(found)} temporary file(s) ({size / 1e6:.1f} MB) left "
+            f"in {run_dir} by an interrupted write: {', '.join(p.name for p in found)}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

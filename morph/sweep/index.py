@@ -28,9 +28,17 @@ STATUS_DONE: str = "done"
 STATUS_FAILED: str = "failed"
 STATUS_SKIPPED: str = "skipped-dependency-failed"
 STATUS_PENDING: str = "pending"
-STATUSES: tuple[str, ...] = (STATUS_DONE, STATUS_FAILED, STATUS_SKIPPED, STATUS_PENDING)
+STATUS_ELSEWHERE: str = "in-progress-elsewhere"
+STATUSES: tuple[str, ...] = (
+    STATUS_DONE,
+    STATUS_FAILED,
+    STATUS_SKIPPED,
+    STATUS_PENDING,
+    STATUS_ELSEWHERE,
+)
 """Run statuses: finished; failed (see ``error``); not run because its dependency did not finish;
-not run yet (interrupted sweep, or a dry run)."""
+not run yet (interrupted sweep, or a dry run); left alone because another process holds its run
+directory, or that of its dependency (another sweep, or a ``morph.train`` started by hand)."""
 
 INDEX_COLUMNS: tuple[str, ...] = (
     "run_id",

@@ -5,6 +5,12 @@ that executes the job: the sweep itself, or a Ray worker), with its stdout and s
 ``stdout.log`` and ``stderr.log`` in the run directory. A run fails when the program exits non-zero
 or exits 0 without writing ``done.json``; the failure is written to ``error.txt`` (exit code and the
 tail of this attempt's stderr). A crash of the program cannot take the sweep down.
+
+A job owns its run directory while it runs: it takes the run's lock (:mod:`morph.run_lock`) before
+it looks at or changes anything there and hands it to the program, which inherits the locked
+descriptor. When another process holds the lock, the job does nothing and reports the run as in
+progress elsewhere. Under the lock it decides from what is on disk, not from the plan: a run
+finished meanwhile is not rerun, and a run that has gained a checkpoint is resumed, not restarted.
 """
 
 from __future__ import annotations
@@ -18,13 +24,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from morph.run_dir import (
+    CHECKPOINT_FILE,
     CONFIG_FILE,
     DONE_FILE,
     EVAL_FILE,
     METRICS_FILE,
     atomic_write_bytes,
     atomic_write_json,
+    remove_temporary_files,
 )
+from morph.run_lock import RunInUse, RunLock
 
 ERROR_FILE: str = "error.txt"
 """Written to the run directory when a run fails: the exit code and the stderr tail."""
@@ -67,10 +76,11 @@ class Job:
         env: extra environment variables.
         cpus: CPUs requested (sets the thread variables and the Ray ``num_cpus``).
         gpus: GPUs requested (the Ray ``num_gpus``).
-        fresh: a start from scratch (not ``--resume``): outputs of an earlier failed attempt
-            (:data:`STALE_FILES`) are removed first, since the program refuses a directory that
-            already holds a run; its logs are kept and its ``error.txt`` becomes
-            ``error.previous.txt``.
+        fresh: planned as a start from scratch (not ``--resume``): outputs of an earlier failed
+            attempt (:data:`STALE_FILES`) are removed first, since the program refuses a directory
+            that already holds a run; its logs are kept and its ``error.txt`` becomes
+            ``error.previous.txt``. A fresh job whose run has a checkpoint by the time it holds the
+            lock is resumed instead (``--resume`` appended).
         metadata: written to ``sweep.json`` before the program starts.
     """
 
@@ -96,6 +106,8 @@ class JobResult:
         exit_code: the program's exit code (``None`` if it never started).
         wall_time_s: seconds from start to exit.
         error: ``None`` on success; else the exit code and the stderr tail.
+        elsewhere: non-empty when another process had the run: "run DIR is in use by pid N"
+            (``ok`` False, nothing done), or that it was found finished (``ok`` True).
     """
 
     run_id: str
@@ -103,6 +115,7 @@ class JobResult:
     exit_code: int | None
     wall_time_s: float
     error: str | None = None
+    elsewhere: str = ""
 
 
 def _tail(path: Path, offset: int) -> str:
@@ -124,25 +137,56 @@ def run_job(job: Job) -> JobResult:
     """
     run_dir = Path(job.run_dir)
     start = time.monotonic()
+    lock = RunLock(run_dir)
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
+        lock.acquire()
+    except RunInUse as busy:
+        return JobResult(job.run_id, False, None, 0.0, elsewhere=str(busy))
+    except OSError as exc:
+        error = f"could not lock the run directory: {type(exc).__name__}: {exc}"
+        return JobResult(job.run_id, False, None, 0.0, error)
+    try:
+        return _run_locked(job, run_dir, lock, start)
+    finally:
+        lock.release()
+
+
+def _run_locked(job: Job, run_dir: Path, lock: RunLock, start: float) -> JobResult:
+    """:func:`run_job` once the run's lock is held."""
+    if (run_dir / DONE_FILE).exists():
+        return JobResult(job.run_id, True, None, 0.0, elsewhere="found finished")
+    args = job.args
+    fresh = job.fresh and not (run_dir / CHECKPOINT_FILE).exists()
+    if not fresh and "--resume" not in args:
+        args = (*args, "--resume")
+    try:
+        remove_temporary_files(run_dir, (SWEEP_FILE, ERROR_FILE))
         if (run_dir / ERROR_FILE).exists():
             os.replace(run_dir / ERROR_FILE, run_dir / PREVIOUS_ERROR_FILE)
-        if job.fresh:
+        if fresh:
             for name in STALE_FILES:
                 (run_dir / name).unlink(missing_ok=True)
-        command = [sys.executable, "-m", job.program, *job.args]
+        command = [sys.executable, "-m", job.program, *args]
         atomic_write_json(run_dir / SWEEP_FILE, {**job.metadata, "command": command})
         env = dict(os.environ)
         env.update(job.env)
+        env.update(lock.child_env())
         for var in THREAD_ENV_VARS:
             if var not in job.env and var not in os.environ:
                 env[var] = str(max(1, int(job.cpus)))
         stderr_path = run_dir / STDERR_FILE
         offset = stderr_path.stat().st_size if stderr_path.exists() else 0
+        pass_fds = () if lock.fd is None else (lock.fd,)
         with (run_dir / STDOUT_FILE).open("ab") as out, stderr_path.open("ab") as err:
             proc = subprocess.run(
-                command, stdout=out, stderr=err, env=env, cwd=job.cwd, check=False
+                command,
+                stdout=out,
+                stderr=err,
+                env=env,
+                cwd=job.cwd,
+                check=False,
+                pass_fds=pass_fds,
             )
         wall = time.monotonic() - start
         if proc.returncode != 0:

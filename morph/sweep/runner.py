@@ -3,8 +3,13 @@
 Planning (:func:`plan`), for each run in dependency order:
 
 * ``done.json`` exists: ``done``, not rerun;
+* another process holds the run's lock (:mod:`morph.run_lock`): ``in-progress-elsewhere``, left
+  alone, and so are the runs that depend on it (also ``in-progress-elsewhere``);
 * ``error.txt`` exists (a failed earlier attempt): ``failed``, rerun only with ``retry_failed``;
 * otherwise: due (with ``--resume`` when ``checkpoint.pt`` is there, i.e. it was interrupted).
+
+The plan is a snapshot; each job checks again under the run's lock (:func:`morph.sweep.jobs.run_job`),
+so two sweeps started on one root at once never work on one run together.
 
 Running (:func:`run_sweep`): a due run starts as soon as its dependency is ``done`` (so a
 fine-tune can start while other pretraining runs are still going); a run whose dependency failed,
@@ -24,9 +29,11 @@ from pathlib import Path
 from tqdm import tqdm
 
 from morph.run_dir import CHECKPOINT_FILE, DONE_FILE
+from morph.run_lock import holder
 from morph.sweep.executors import Executor
 from morph.sweep.index import (
     STATUS_DONE,
+    STATUS_ELSEWHERE,
     STATUS_FAILED,
     STATUS_PENDING,
     STATUS_SKIPPED,
@@ -90,9 +97,12 @@ def plan(sweep: Sweep, root: str | Path, *, retry_failed: bool = False) -> list[
         if prev is not None:
             record.exit_code, record.wall_time_s = prev.exit_code, prev.wall_time_s
         due = False
+        busy = holder(run_dir)
         if (run_dir / DONE_FILE).exists():
             record.status, record.note = STATUS_DONE, "already done"
             record.args = spec.command_args(root)
+        elif busy is not None:
+            record.status, record.note = STATUS_ELSEWHERE, str(busy)
         elif (run_dir / ERROR_FILE).exists():
             record.error = (run_dir / ERROR_FILE).read_text().strip()
             record.status = STATUS_FAILED
@@ -124,11 +134,16 @@ def _job(spec: RunSpec, root: Path, resume: bool, cwd: str) -> Job:
 
 class _Progress:
     def __init__(self, total: int, name: str, enabled: bool) -> None:
-        self.counts = {"done": 0, "failed": 0, "skipped": 0}
+        self.counts = {"done": 0, "failed": 0, "skipped": 0, "elsewhere": 0}
         self.bar = tqdm(total=total, desc=name, unit="run", disable=not enabled, file=sys.stderr)
 
     def count(self, status: str) -> None:
-        key = {STATUS_DONE: "done", STATUS_FAILED: "failed", STATUS_SKIPPED: "skipped"}[status]
+        key = {
+            STATUS_DONE: "done",
+            STATUS_FAILED: "failed",
+            STATUS_SKIPPED: "skipped",
+            STATUS_ELSEWHERE: "elsewhere",
+        }[status]
         self.counts[key] += 1
         self.bar.update(1)
         self.bar.set_postfix(self.counts, refresh=True)
@@ -217,6 +232,9 @@ def run_sweep(
                 moved = True
                 if state == STATUS_DONE:
                     start(rid)
+                elif state == STATUS_ELSEWHERE:  # left to the process that has its dependency
+                    note = f"dependency {dep} is in progress elsewhere"
+                    finish(rid, STATUS_ELSEWHERE, note=note, error="")
                 else:
                     finish(rid, STATUS_SKIPPED, note=f"dependency {dep} {state}", error="")
 
@@ -233,6 +251,10 @@ def run_sweep(
                 bar.count(records[result.run_id].status)
     finally:
         bar.close()
+        for rec in records.values():
+            # Another process may have finished it meanwhile: the index should say so.
+            if rec.status == STATUS_ELSEWHERE and (Path(rec.run_dir) / DONE_FILE).exists():
+                rec.status, rec.note, rec.updated_at = STATUS_DONE, "done elsewhere", _now()
         save()
     return [records[r.run_id] for r in sweep.runs]
 
@@ -246,10 +268,14 @@ def _dependency(spec: RunSpec, records: Mapping[str, RunRecord]) -> tuple[str | 
 
 
 def _record_result(rec: RunRecord, result: JobResult, resumed: bool) -> None:
+    rec.updated_at = _now()
+    if result.elsewhere:
+        rec.status = STATUS_DONE if result.ok else STATUS_ELSEWHERE
+        rec.note, rec.error = result.elsewhere, ""
+        return
     rec.note = "resumed" if resumed else "ran"
     rec.exit_code = result.exit_code
     rec.wall_time_s = round(result.wall_time_s, 3)
-    rec.updated_at = _now()
     if result.ok:
         rec.status, rec.error = STATUS_DONE, ""
     else:

@@ -6,7 +6,8 @@ logistic curve (faster with ``--init-from``), ``eval.csv``, a ``checkpoint.pt`` 
 
 * ``FAKE_TRAIN_FAIL_SEEDS=1,3``: runs with these seeds print a traceback-like message to stderr
   and exit 3 (after writing config.json, as a real crash would);
-* ``FAKE_TRAIN_LOG=PATH``: append one line per invocation (``run_dir resume``) to PATH.
+* ``FAKE_TRAIN_LOG=PATH``: append one line per invocation (``run_dir resume``) to PATH;
+* ``FAKE_TRAIN_SLEEP=S``: sleep S seconds after writing config.json, as a run that takes time.
 
 It is run with its directory on ``PYTHONPATH`` (``program: fake_train``).
 """
@@ -17,6 +18,7 @@ import argparse
 import math
 import os
 import sys
+import time
 from pathlib import Path
 
 from morph.run_dir import (
@@ -100,6 +102,7 @@ def main() -> int:
             "morph_version": "fake",
         },
     )
+    time.sleep(float(os.environ.get("FAKE_TRAIN_SLEEP", "0")))
     fail = {s for s in os.environ.get("FAKE_TRAIN_FAIL_SEEDS", "").split(",") if s}
     if str(a.seed) in fail:
         print("Traceback (most recent call last):", file=sys.stderr)

@@ -1,0 +1,37 @@
+"""Shared pieces of the reliability tests: tiny training arguments, paths, waiting for a file."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+"""The repository root (the working directory of the CLI subprocesses)."""
+
+SWEEP_DIR = REPO / "tests" / "sweep"
+"""Where ``fake_train.py``, the sweep tests' stand-in training program, lives."""
+
+TINY = [
+    "--preset", "tiny",
+    "--set", "sac.learning_starts=64",
+    "--set", "sac.batch_size=32",
+    "--eval-every", "200",
+    "--eval-episodes", "2",
+    "--final-eval-episodes", "2",
+    "--checkpoint-every", "200",
+    "--log-every", "100",
+    "--no-progress",
+]  # fmt: skip
+"""A run of a few seconds: tiny networks, early updates, two-episode evaluations."""
+
+TINY_RUN = [*TINY, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4"]
+"""A tiny mlp run on the 3-link arm (add ``--total-steps`` and ``--run-dir``)."""
+
+
+def wait_for(path: Path, timeout: float) -> None:
+    """Block until ``path`` exists (an AssertionError after ``timeout`` seconds)."""
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{path} did not appear within {timeout}s")
+        time.sleep(0.05)
