@@ -10,7 +10,7 @@ left out unless asked for; unreadable files are skipped with a note, never a cra
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
@@ -22,6 +22,7 @@ from morph.run_dir import (
     EVAL_FILE,
     METRIC_COLUMNS,
     METRICS_FILE,
+    curve_gaps,
     read_json,
 )
 
@@ -72,6 +73,8 @@ class RunTable:
         metrics: ``metrics.csv`` of every run, long format, with a ``run`` column.
         evals: ``eval.csv`` of every run, with a ``run`` column.
         notes: what was skipped and why.
+        gaps: per run whose ``metrics.csv`` lacks rows it logged (its curve has a hole), the
+            spans ``(step_a, step_b)`` without rows (:func:`morph.run_dir.curve_gaps`).
     """
 
     root: Path
@@ -79,6 +82,7 @@ class RunTable:
     metrics: pd.DataFrame
     evals: pd.DataFrame
     notes: tuple[str, ...]
+    gaps: Mapping[str, list[tuple[int, int]]] = field(default_factory=dict)
 
     def with_runs(
         self, frame: pd.DataFrame, columns: tuple[str, ...] = RUN_COLUMNS
@@ -129,6 +133,7 @@ def load_runs(
     eval_frames: list[pd.DataFrame] = []
     unfinished = 0
     filtered = 0
+    gaps: dict[str, list[tuple[int, int]]] = {}
     for config_path in sorted(root.rglob(CONFIG_FILE)):
         run_dir = config_path.parent
         run = run_dir.relative_to(root).as_posix() or "."
@@ -166,7 +171,16 @@ def load_runs(
             unfinished += 1
             continue
         rows.append(row)
-        metric_frames += _read_csv(run_dir / METRICS_FILE, run, METRIC_COLUMNS, notes)
+        frames = _read_csv(run_dir / METRICS_FILE, run, METRIC_COLUMNS, notes)
+        metric_frames += frames
+        run_gaps = _gaps(config, run_dir, frames)
+        if run_gaps:
+            gaps[run] = run_gaps
+            spans = ", ".join(f"{a}-{b}" for a, b in run_gaps)
+            notes.append(
+                f"{run}: its curve has a gap: {METRICS_FILE} has no rows between steps {spans} "
+                "(rows lost: a deleted or truncated file, resumed)"
+            )
         eval_frames += _read_csv(run_dir / EVAL_FILE, run, EVAL_COLUMNS, notes, missing_ok=False)
     if unfinished:
         notes.append(
@@ -184,7 +198,29 @@ def load_runs(
         notes.append(
             f"runs of several sizes are mixed ({', '.join(sizes)}); filter with --where size=NAME"
         )
-    return RunTable(root, runs, metrics, evals, tuple(notes))
+    return RunTable(root, runs, metrics, evals, tuple(notes), gaps)
+
+
+def _gaps(
+    config: Mapping[str, object], run_dir: Path, frames: list[pd.DataFrame]
+) -> list[tuple[int, int]]:
+    """The spans of a run's curve without rows, from its logging schedule in ``config.json``
+    (``log_every`` and ``num_envs_resolved``; a run that records neither is not checked)."""
+    log_every, k = config.get("log_every"), config.get("num_envs_resolved")
+    if not isinstance(log_every, int) or not isinstance(k, int) or log_every <= 0 or k <= 0:
+        return []
+    steps: list[int] = []
+    for frame in frames:
+        steps += pd.to_numeric(frame["step"], errors="coerce").dropna().astype(int).tolist()
+    end = max(steps, default=0)
+    if (run_dir / DONE_FILE).exists():
+        try:
+            done_step = read_json(run_dir / DONE_FILE).get("step")
+        except ValueError:
+            done_step = None
+        if isinstance(done_step, int):
+            end = done_step
+    return curve_gaps(steps, end, log_every + k)
 
 
 def _read_csv(

@@ -151,6 +151,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         threshold=args.threshold,
         paper_path=args.paper,
     )
+    for run, spans in sorted(table.gaps.items()):
+        where = ", ".join(f"{a}-{b}" for a, b in spans)
+        print(
+            f"warning: {run}: its curve has a gap (no metrics between steps {where})",
+            file=sys.stderr,
+        )
     print(f"report: {args.out / 'report.md'} ({len(table.runs)} runs)")
     return 0
 

@@ -77,13 +77,15 @@ def save_checkpoint(path: str | os.PathLike[str], payload: Mapping[str, Any]) ->
 
 
 def load_checkpoint(
-    path: str | os.PathLike[str], *, expected_backbone: str | None = None
+    path: str | os.PathLike[str], *, expected_backbone: str | None = None, mmap: bool = False
 ) -> dict[str, Any]:
     """Read a checkpoint written by :func:`save_checkpoint`, on the CPU, with ``weights_only``.
 
     Args:
         path: the checkpoint file.
         expected_backbone: if given, the checkpoint's ``backbone`` must equal it.
+        mmap: map the tensors' storage from the file instead of reading it (``torch.load``'s
+            ``mmap``): a cheap look at the counters of a checkpoint with a large replay buffer.
 
     Raises:
         FileNotFoundError: if ``path`` does not exist.
@@ -97,7 +99,7 @@ def load_checkpoint(
         with warnings.catch_warnings():
             # torch warns about the pickle protocol of files it did not write; the error says more
             warnings.filterwarnings("ignore", message=".*pickle protocol", category=UserWarning)
-            data = torch.load(path, map_location="cpu", weights_only=True)
+            data = torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except pickle.UnpicklingError as err:
         # torch reports both a disallowed global and garbage bytes as "Weights only load failed";
         # only the former names the global ("Unsupported global: GLOBAL x" for a class outside

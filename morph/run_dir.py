@@ -160,6 +160,30 @@ class MetricsWriter:
         self._file.close()
 
 
+def metric_steps(path: Path) -> list[int]:
+    """The distinct steps of ``metrics.csv`` rows, sorted (empty when the file does not exist)."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    return sorted({int(r[0]) for r in rows[1:] if r and _is_int(r[0])})
+
+
+def curve_gaps(steps: Iterable[int], end: int, max_gap: int) -> list[tuple[int, int]]:
+    """The spans ``(a, b)`` of ``[0, end]`` longer than ``max_gap`` without a metrics row.
+
+    Training rows come every ``log_every`` env steps (at the first vector step at or past each
+    multiple), so in a complete ``metrics.csv`` consecutive steps, counted from 0 to the run's
+    last step ``end``, are at most ``log_every + num_envs`` apart; a longer span is rows lost
+    (a deleted or truncated file resumed from a later checkpoint). Steps past ``end`` are ignored.
+    """
+    points = [0, *sorted(s for s in set(steps) if 0 < s <= end)]
+    if points[-1] != end:
+        points.append(end)
+    return [(a, b) for a, b in zip(points, points[1:], strict=False) if b - a > max_gap]
+
+
 def _is_int(text: str) -> bool:
     try:
         int(text)

@@ -15,7 +15,9 @@ The loop (explicit, one place):
 
 A killed run resumes with ``--resume``: the checkpoint holds the networks, optimisers, log alpha,
 the replay buffer (unless ``--no-save-buffer``), every RNG state, the envs' state and the counters;
-``metrics.csv`` rows written after that checkpoint are dropped so none is duplicated.
+``metrics.csv`` rows written after that checkpoint are dropped so none is duplicated, and a
+``metrics.csv`` that lacks rows logged before it (deleted, truncated) is refused, not continued.
+One process at a time works on a run directory (:mod:`morph.run_lock`).
 """
 
 from __future__ import annotations
@@ -52,6 +54,8 @@ from morph.run_dir import (
     METRICS_FILE,
     MetricsWriter,
     atomic_write_json,
+    curve_gaps,
+    metric_steps,
     read_json,
     temporary_files,
     write_eval_csv,
@@ -506,6 +510,24 @@ def _next_multiple(step: int, every: int) -> int:
     return (step // every + 1) * every if every > 0 else sys.maxsize
 
 
+def _check_metrics_cover(path: Path, step: int, max_gap: int) -> None:
+    """Refuse to resume at ``step`` when ``metrics.csv`` lacks rows the run logged before it.
+
+    A deleted or truncated file would otherwise go on from the checkpoint's step and leave the
+    run's curve silently partial. ``max_gap`` is the longest span a complete file has without a
+    row (:func:`morph.run_dir.curve_gaps`).
+    """
+    gaps = curve_gaps(metric_steps(path), step, max_gap)
+    if not gaps:
+        return
+    a, b = gaps[0]
+    what = f"has no rows between steps {a} and {b}" if path.exists() else "does not exist"
+    raise ValueError(
+        f"cannot resume: {path} {what}, but the checkpoint is at step {step} (the metrics were "
+        "deleted or truncated); restore that file, or start the run again in a new --run-dir"
+    )
+
+
 def _where_done(done: np.ndarray, mask: np.ndarray, final: VecObs | None, nxt: VecObs) -> VecObs:
     """``final`` where the episode ended, else ``nxt``: the true s' of every transition.
 
@@ -636,12 +658,17 @@ def _resumed_config(args: argparse.Namespace, run_dir: Path) -> TrainConfig | No
         config = TrainConfig.from_json({k: v for k, v in saved.items() if k in names})
     except ValueError as err:
         raise ValueError(f"{config_path}: {err}") from None
-    if not (run_dir / CHECKPOINT_FILE).exists():
+    checkpoint = run_dir / CHECKPOINT_FILE
+    if not checkpoint.exists():
         raise ValueError(f"{run_dir} has no {CHECKPOINT_FILE} to resume from")
-    if args.total_steps is not None and args.total_steps != config.total_steps:
-        config = _extend(run_dir, config, saved, args.total_steps)
-    if (run_dir / DONE_FILE).exists():
+    extending = args.total_steps is not None and args.total_steps != config.total_steps
+    if (run_dir / DONE_FILE).exists() and not extending:
         return None
+    step = int(load_checkpoint(checkpoint, expected_backbone=config.backbone, mmap=True)["step"])
+    num_envs = RunLayout.from_config(config).num_envs
+    _check_metrics_cover(run_dir / METRICS_FILE, step, config.log_every + num_envs)
+    if extending:
+        config = _extend(run_dir, config, saved, args.total_steps)
     return config
 
 
