@@ -44,7 +44,8 @@ class TrainConfig:
             step-0 point of a learning curve; for a fine-tune run, its zero-shot success.
         eval_episodes: episodes per morphology in periodic evaluations.
         final_eval_episodes: episodes per morphology in the final evaluation.
-        checkpoint_every: env steps between checkpoints.
+        checkpoint_every: env steps between checkpoints (0: only the final one, so a killed run
+            cannot be resumed; ``morph.train`` warns).
         save_buffer: store the replay buffer in the checkpoint for an exact resume.
         device: ``cpu`` or ``cuda``.
         init_from: checkpoint to initialise the networks from (fine-tuning), or ``None``.
@@ -82,6 +83,11 @@ class TrainConfig:
             raise ValueError(f"total_steps must be positive; got {self.total_steps}")
         if self.log_every <= 0:
             raise ValueError(f"log_every must be positive; got {self.log_every}")
+        if self.eval_every < 0 or self.checkpoint_every < 0:
+            raise ValueError(
+                "eval_every and checkpoint_every must be >= 0 (0: only at the end); got "
+                f"{self.eval_every} and {self.checkpoint_every}"
+            )
         if self.num_envs < 0:
             raise ValueError(f"num_envs must be >= 0; got {self.num_envs}")
         if self.finetune not in FINETUNE_MODES:

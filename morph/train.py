@@ -423,6 +423,9 @@ class Trainer:
                 "it off); the first update takes up to a minute",
                 flush=True,
             )
+        warnings = _run_warnings(cfg, self.sac_config, self.layout.num_envs)
+        for warning in warnings:
+            print(f"morph.train: WARNING: {warning}", file=sys.stderr, flush=True)
         writer = MetricsWriter(metrics_path)
         latest_success = float("nan")
         if cfg.eval_at_start and self.step == 0:
@@ -496,6 +499,8 @@ class Trainer:
                 {
                     "step": self.step,
                     "wall_time": self.wall_time,
+                    "num_updates": self.agent.num_updates,
+                    "warnings": warnings,
                     "eval": [r.as_row() for r in results],
                 },
             )
@@ -508,6 +513,28 @@ class Trainer:
 
 def _next_multiple(step: int, every: int) -> int:
     return (step // every + 1) * every if every > 0 else sys.maxsize
+
+
+def _run_warnings(config: TrainConfig, sac: SACConfig, num_envs: int) -> list[str]:
+    """What a run is asked to do that defeats its purpose: learn nothing, or be unresumable."""
+    out = []
+    if config.checkpoint_every == 0:
+        out.append(
+            "--checkpoint-every 0: no checkpoint is written before the end, so a run killed "
+            "before it finishes cannot be resumed and starts again from step 0"
+        )
+    # The loop runs whole vector steps; the owed updates run once the buffer holds a batch.
+    last = -(-config.total_steps // num_envs) * num_envs
+    filled = min(last, sac.buffer_size, config.total_steps)
+    updates = updates_due(sac, last) if filled >= sac.batch_size else 0
+    if updates == 0 or config.total_steps <= sac.learning_starts:
+        out.append(
+            f"this run makes {updates} gradient update(s): --total-steps {config.total_steps} is "
+            f"not above sac.learning_starts {sac.learning_starts} (or the buffer never holds "
+            f"sac.batch_size {sac.batch_size}), so its networks stay (nearly) as initialised; "
+            "raise --total-steps or lower --set sac.learning_starts=N"
+        )
+    return out
 
 
 def _check_metrics_cover(path: Path, step: int, max_gap: int) -> None:
