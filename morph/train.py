@@ -423,9 +423,7 @@ class Trainer:
                 "it off); the first update takes up to a minute",
                 flush=True,
             )
-        warnings = _run_warnings(cfg, self.sac_config, self.layout.num_envs)
-        for warning in warnings:
-            print(f"morph.train: WARNING: {warning}", file=sys.stderr, flush=True)
+        warnings = _run_warnings(cfg, self.sac_config, self.layout.num_envs)  # main prints them
         writer = MetricsWriter(metrics_path)
         latest_success = float("nan")
         if cfg.eval_at_start and self.step == 0:
@@ -649,6 +647,7 @@ def main(argv: list[str] | None = None) -> int:
                     return 0
                 _remove_temporaries(run_dir)
                 trainer = Trainer(config, run_dir, progress=not args.no_progress)
+                _print_warnings(trainer)
                 results = trainer.run(resume=True)
         else:
             config = config_from_args(args)
@@ -662,6 +661,7 @@ def main(argv: list[str] | None = None) -> int:
                         "choose another --run-dir"
                     )
                 _remove_temporaries(run_dir)
+                _print_warnings(trainer)
                 results = trainer.run()
     except RunInUse as err:
         print(f"morph.train: {err}; skipped", file=sys.stderr)
@@ -697,6 +697,12 @@ def _resumed_config(args: argparse.Namespace, run_dir: Path) -> TrainConfig | No
     if extending:
         config = _extend(run_dir, config, saved, args.total_steps)
     return config
+
+
+def _print_warnings(trainer: Trainer) -> None:
+    """Print :func:`_run_warnings` to stderr (``done.json`` records them too)."""
+    for warning in _run_warnings(trainer.config, trainer.sac_config, trainer.layout.num_envs):
+        print(f"morph.train: WARNING: {warning}", file=sys.stderr, flush=True)
 
 
 def _remove_temporaries(run_dir: Path) -> None:
