@@ -4,14 +4,21 @@ The policy is deterministic (``tanh`` of the mean); episode ``e`` of each morpho
 ``e`` (``0 ... E-1``, like the paper's 200 seeds). Prints a table and writes a CSV with the
 morphology, episodes, success rate with its 95 % Wilson interval, mean return and mean steps to
 success. Any morphology the backbone supports can be evaluated zero-shot (the ``mlp`` only up to
-the link count it was built for).
+the link count it was built for). The CSV is named after what was evaluated,
+``eval-<envs>.csv`` beside the checkpoint (see :func:`default_out`), so evaluations of other arms
+do not overwrite each other, nor the run's own ``eval.csv``; ``--out`` chooses another path.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import re
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+
+import torch
 
 from morph.checkpoint import load_checkpoint
 from morph.config import split_specs
@@ -31,6 +38,40 @@ def load_agent(path: Path, device: str = "cpu") -> tuple[SACAgent, dict]:
     return SACAgent.from_state_dict(ckpt["agent"], device=device), ckpt
 
 
+MAX_STEM: int = 80
+"""Longest ``<envs>`` part of a default output name; a longer one is cut and given a hash."""
+
+
+def default_out(source: Path, labels: Sequence[str]) -> Path:
+    """``eval-<labels joined by '_'>.csv`` in the run directory (that of ``source``).
+
+    Characters other than letters, digits and ``_.+=-`` become ``-``; a name longer than
+    :data:`MAX_STEM` keeps its start and gains 8 hex digits of a hash of the whole list.
+    """
+    source = Path(source)
+    base = source if source.is_dir() else source.parent
+    joined = "_".join(labels)
+    stem = re.sub(r"[^A-Za-z0-9_.+=-]+", "-", joined)
+    if len(stem) > MAX_STEM:
+        stem = f"{stem[:MAX_STEM]}-{hashlib.sha256(joined.encode()).hexdigest()[:8]}"
+    return base / f"eval-{stem}.csv"
+
+
+def check_device(device: str) -> None:
+    """Raise ValueError unless ``device`` is ``cpu`` or a ``cuda[:N]`` this torch can use."""
+    if device == "cpu":
+        return
+    if not re.fullmatch(r"cuda(:\d+)?", device):
+        raise ValueError(f"--device must be cpu or cuda[:N]; got {device!r}")
+    if not torch.cuda.is_available():
+        raise ValueError(f"--device {device} was asked for but torch.cuda.is_available() is False")
+    index = int(device.partition(":")[2] or 0)
+    if index >= torch.cuda.device_count():
+        raise ValueError(
+            f"--device {device}: this machine has {torch.cuda.device_count()} CUDA device(s)"
+        )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
     p = argparse.ArgumentParser(
@@ -44,7 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed0", type=int, default=0, help="seed of the first episode")
     p.add_argument("--num-envs", type=int, default=50, help="episodes run side by side")
     p.add_argument(
-        "--out", type=Path, default=None, help="CSV path (default: SOURCE_DIR/eval-<envs>.csv)"
+        "--out",
+        type=Path,
+        default=None,
+        help="CSV path (default: SOURCE_DIR/eval-<envs>.csv, the labels joined by '_')",
     )
     p.add_argument("--device", default="cpu")
     return p
@@ -54,6 +98,14 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m morph.evaluate``."""
     args = build_parser().parse_args(argv)
     try:
+        for name in ("episodes", "num_envs"):
+            if getattr(args, name) < 1:
+                raise ValueError(
+                    f"--{name.replace('_', '-')} must be >= 1; got {getattr(args, name)}"
+                )
+        if args.seed0 < 0:
+            raise ValueError(f"--seed0 must be >= 0; got {args.seed0}")
+        check_device(args.device)
         agent, _ = load_agent(args.source, device=args.device)
         arms = parse_env_list(list(split_specs(args.envs)))
         if not isinstance(arms, list):
@@ -71,18 +123,19 @@ def main(argv: list[str] | None = None) -> int:
         def policy(obs: VecObs):
             return agent.act_np(obs, deterministic=True)
 
+        out = (
+            args.out if args.out is not None else default_out(args.source, [m.label for m in arms])
+        )
+        if out.is_dir():
+            raise ValueError(f"--out {out} is a directory; give a CSV file path")
         results = evaluate_policy(
             policy, arms, args.episodes, n_max, num_envs=args.num_envs, seed0=args.seed0
         )
-    except (ValueError, FileNotFoundError) as err:
+        print(format_table(results))
+        write_eval_csv(out, [r.as_row() for r in results])
+    except (ValueError, OSError) as err:
         print(f"morph.evaluate: error: {err}", file=sys.stderr)
         return 2
-    print(format_table(results))
-    out = args.out
-    if out is None:
-        base = args.source if args.source.is_dir() else args.source.parent
-        out = base / "eval-zero-shot.csv"
-    write_eval_csv(out, [r.as_row() for r in results])
     print(f"wrote {out}")
     return 0
 

@@ -32,6 +32,13 @@ An *experiment* YAML (read with ``yaml.safe_load``)::
       full: {}
     extends: base.yaml                     # or a list: parents merged first (see below)
 
+Training arguments (in ``args``, and as grid axes) are the flags of ``morph.train``, read from its
+parser (:func:`train_flags`), so a new training flag is a sweep key at once: every flag but
+``--help``, ``--set`` (the ``set`` mapping) and :data:`MANAGED_FLAGS`, named with ``_`` for ``-``
+(``log_every: 500``). A switch (``no_progress``) takes ``true`` or ``false``, and so does a
+``--x/--no-x`` flag (``compile: false`` passes ``--no-compile``); a value is checked against the
+flag's type and choices when the YAML is read.
+
 A *composite* YAML has ``include: [a.yaml, b.yaml]`` instead of ``stages``: each included
 experiment is expanded under its own name, with the composite's ``args``/``grid``/``tags``/
 ``resources`` (and its ``sizes[size]``) applied on top, e.g. ``grid: {backbone: [gru, mlp]}``.
@@ -63,7 +70,9 @@ order of keys does not matter, the root directory and ``env`` do not enter it. I
 
 from __future__ import annotations
 
+import argparse
 import copy
+import functools
 import hashlib
 import itertools
 import json
@@ -86,29 +95,65 @@ DEFAULT_SIZE: str = "full"
 HASH_LENGTH: int = 8
 """Hex digits of the run hash in directory names (32 bits: collisions need ~65k runs)."""
 
-TRAIN_FLAGS: tuple[str, ...] = (
-    "backbone",
-    "preset",
-    "envs",
-    "eval_envs",
-    "total_steps",
-    "seed",
-    "num_envs",
-    "updates_per_step",
-    "eval_every",
-    "eval_episodes",
-    "final_eval_episodes",
-    "checkpoint_every",
-    "n_max",
-    "device",
-    "finetune",
-    "no_save_buffer",
-    "no_progress",
-)
-"""Flags of ``morph.train`` a YAML may set (``total_steps`` is ``--total-steps``), in CLI order."""
 
-SWITCH_FLAGS: tuple[str, ...] = ("no_save_buffer", "no_progress")
-"""Flags without a value: ``true`` passes ``--flag``, ``false`` leaves it out."""
+@dataclass(frozen=True)
+class TrainFlag:
+    """One flag of ``morph.train`` as a YAML key, read from its parser (:func:`train_flags`).
+
+    Attributes:
+        name: the YAML key: the long option without ``--``, ``-`` as ``_`` (``total_steps``).
+        option: the option, ``--total-steps``.
+        kind: ``value`` (takes one argument), ``switch`` (``store_true``: ``true`` passes it,
+            ``false`` leaves it out) or ``boolean`` (``--x`` / ``--no-x``: ``true`` passes the
+            first, ``false`` the second).
+        parse: the parser's ``type`` of a value flag (``int``, ``float`` ...), or None for text;
+            used to refuse a bad value when the YAML is read, not when its run starts.
+        choices: the values the flag accepts, or None for any.
+    """
+
+    name: str
+    option: str
+    kind: str
+    parse: Any = None
+    choices: tuple[Any, ...] | None = None
+
+    def command(self, value: str) -> list[str]:
+        """The command-line arguments for the YAML value ``value`` (as :func:`_cli` wrote it)."""
+        if self.kind == "switch":
+            return [self.option] if value == "true" else []
+        if self.kind == "boolean":
+            return [self.option if value == "true" else f"--no-{self.option[2:]}"]
+        return [self.option, value]
+
+
+@functools.cache
+def train_flags() -> Mapping[str, TrainFlag]:
+    """The flags a YAML may set, by name, in the order of ``morph.train``'s parser.
+
+    Read from :func:`morph.train.build_parser` itself (imported here, on first use, as it pulls in
+    torch), so that every training flag is accepted and no second list can fall behind: all but
+    ``--help``, ``--set`` (the YAML's ``set:``) and :data:`MANAGED_FLAGS`.
+    """
+    from morph.train import build_parser
+
+    flags: dict[str, TrainFlag] = {}
+    for action in build_parser()._actions:
+        longs = [o for o in action.option_strings if o.startswith("--")]
+        if not longs or isinstance(action, argparse._HelpAction):
+            continue
+        name = longs[0][2:].replace("-", "_")
+        if name in MANAGED_FLAGS or name == "set":
+            continue
+        if isinstance(action, argparse.BooleanOptionalAction):
+            kind = "boolean"
+        elif action.nargs == 0:
+            kind = "switch"
+        else:
+            kind = "value"
+        choices = tuple(action.choices) if action.choices is not None else None
+        flags[name] = TrainFlag(name, longs[0], kind, action.type, choices)
+    return MappingProxyType(flags)
+
 
 UNHASHED_FLAGS: tuple[str, ...] = ("no_progress",)
 """Flags that change only what a run prints, so they are not part of its identity."""
@@ -309,12 +354,9 @@ class RunSpec:
     def command_args(self, root: Path, *, resume: bool = False) -> list[str]:
         """The program's command-line arguments (after ``python -m program``)."""
         out: list[str] = []
-        for flag in TRAIN_FLAGS:
-            if flag in SWITCH_FLAGS:
-                if self.args.get(flag) == "true":
-                    out.append(f"--{flag.replace('_', '-')}")
-            elif flag in self.args:
-                out += [f"--{flag.replace('_', '-')}", self.args[flag]]
+        for name, flag in train_flags().items():
+            if name in self.args:
+                out += flag.command(self.args[name])
         out += ["--run-dir", str(self.run_dir(root))]
         ckpt = self.checkpoint_arg(root)
         if ckpt is not None:
@@ -547,16 +589,37 @@ def _parse_args(where: str, data: Any) -> dict[str, Any]:
         if key == "set":
             out["set"] = _parse_sets(f"{where}.set", value)
             continue
-        if key not in TRAIN_FLAGS:
+        if key not in train_flags():
             raise SpecError(
                 f"{where}: unknown training argument {key!r}; expected one of "
-                f"{', '.join(TRAIN_FLAGS)} or 'set' (a mapping of config fields, e.g. "
+                f"{', '.join(train_flags())} or 'set' (a mapping of config fields, e.g. "
                 f"{{sac.gamma: 0.98}})"
             )
-        out[key] = _check_value(f"{where}.{key}", value)
-        if key in SWITCH_FLAGS and value is not None and not isinstance(value, bool):
-            raise SpecError(f"{where}.{key}: a switch takes true or false; got {value!r}")
+        out[key] = _check_flag_value(f"{where}.{key}", key, _check_value(f"{where}.{key}", value))
     return out
+
+
+def _check_flag_value(where: str, key: str, value: Any) -> Any:
+    """``value`` if ``morph.train`` would accept it for flag ``key`` (or it is null), else a
+    :class:`SpecError` now, rather than a failed run later."""
+    flag = train_flags()[key]
+    if value is None:
+        return value
+    if flag.kind != "value":
+        if not isinstance(value, bool):
+            raise SpecError(f"{where}: a switch takes true or false; got {value!r}")
+        return value
+    text = _cli(value)
+    try:
+        parsed = flag.parse(text) if flag.parse is not None else text
+    except (TypeError, ValueError, argparse.ArgumentTypeError) as err:
+        kind = getattr(flag.parse, "__name__", "value")
+        raise SpecError(
+            f"{where}: expected {kind} for {flag.option}; got {value!r} ({err})"
+        ) from None
+    if flag.choices is not None and parsed not in flag.choices:
+        raise SpecError(f"{where}: expected one of {list(flag.choices)}; got {value!r}")
+    return value
 
 
 def _check_value(where: str, value: Any) -> Any:
@@ -613,7 +676,7 @@ def _parse_grid(where: str, data: Any) -> dict[str, list[Any]]:
     out: dict[str, list[Any]] = {}
     for key, values in data.items():
         ok_key = (
-            key in TRAIN_FLAGS
+            key in train_flags()
             or key == "init_from"
             or (isinstance(key, str) and key.startswith("set.") and len(key) > 4)
         )
@@ -622,7 +685,7 @@ def _parse_grid(where: str, data: Any) -> dict[str, list[Any]]:
                 raise SpecError(f"{where}: '{key}' may not be a grid axis: {MANAGED_FLAGS[key]}")
             raise SpecError(
                 f"{where}: unknown grid axis {key!r}; expected a training argument "
-                f"({', '.join(TRAIN_FLAGS)}), 'set.<config field>' or 'init_from'"
+                f"({', '.join(train_flags())}), 'set.<config field>' or 'init_from'"
             )
         if not isinstance(values, list) or not values:
             raise SpecError(f"{where}.{key}: a grid axis must be a non-empty list; got {values!r}")
@@ -632,6 +695,9 @@ def _parse_grid(where: str, data: Any) -> dict[str, list[Any]]:
             checked = [_check_value(f"{where}.{key}[{i}]", v) for i, v in enumerate(values)]
             if any(v is None for v in checked):
                 raise SpecError(f"{where}.{key}: grid values may not be null")
+            if key in train_flags():
+                for i, v in enumerate(checked):
+                    _check_flag_value(f"{where}.{key}[{i}]", key, v)
             out[key] = checked
         keys = [json.dumps(v, sort_keys=True, default=repr) for v in out[key]]
         if len(set(keys)) != len(keys):
