@@ -135,8 +135,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"--reps must be >= 1; got {args.reps}")
         if not 0.0 < args.threshold <= 1.0:
             raise ValueError(f"--threshold must be in (0, 1]; got {args.threshold}")
+        if args.out.exists() and not args.out.is_dir():
+            raise ValueError(f"--out {args.out} is a file; expected a directory")
+        if args.paper is not None:
+            tables.load_paper_results(
+                args.paper
+            )  # a bad file is an error now, not a traceback later
         table = load_runs(args.runs_dir, include_unfinished=args.include_unfinished, where=where)
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     command = "python -m analysis.report " + shlex.join(argv)

@@ -38,13 +38,23 @@ def load_paper_results(path: str | Path) -> pd.DataFrame:
     """Read the paper's numbers, checking the columns.
 
     Raises:
-        ValueError: when a column of :data:`PAPER_COLUMNS` is missing.
+        ValueError: when the file is not a CSV, a column of :data:`PAPER_COLUMNS` is missing, or
+            a value is not a number.
+        OSError: when it cannot be read.
     """
-    frame = pd.read_csv(path, dtype=str, keep_default_na=False)
+    try:
+        frame = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise ValueError(
+            f"{path}: not a CSV of the paper's numbers ({' '.join(str(err).split())})"
+        ) from None
     missing = [c for c in PAPER_COLUMNS if c not in frame.columns]
     if missing:
         raise ValueError(f"{path}: missing columns {missing}; expected {list(PAPER_COLUMNS)}")
-    frame["value"] = frame["value"].astype(float)
+    try:
+        frame["value"] = frame["value"].astype(float)
+    except ValueError as err:
+        raise ValueError(f"{path}: column 'value' must hold numbers ({err})") from None
     return frame[list(PAPER_COLUMNS)]
 
 

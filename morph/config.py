@@ -109,21 +109,21 @@ class TrainConfig:
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> TrainConfig:
-        """Inverse of :meth:`to_json` (unknown keys are an error)."""
+        """Inverse of :meth:`to_json`; every value is checked against its field's type (a
+        hand-edited ``config.json`` with ``"total_steps": "abc"`` is a ValueError naming the
+        field, not a TypeError later). Unknown keys are an error."""
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - names
         if unknown:
             raise ValueError(
                 f"unknown TrainConfig keys {sorted(unknown)}; expected {sorted(names)}"
             )
-        kwargs = dict(data)
-        for key in ("envs", "eval_envs", "sac_overrides", "backbone_overrides"):
-            if key in kwargs:
-                kwargs[key] = tuple(kwargs[key])
-        if "tags" in kwargs:
-            kwargs["tags"] = tuple(
-                sorted((str(k), str(v)) for k, v in dict(kwargs["tags"]).items())
-            )
+        hints = typing.get_type_hints(cls)
+        kwargs = {}
+        for key, value in data.items():
+            if key == "tags" and isinstance(value, Mapping):
+                value = sorted([k, v] for k, v in value.items())
+            kwargs[key] = _coerce(value, hints[key], key)
         return cls(**kwargs)
 
 

@@ -138,6 +138,7 @@ def render_rollout(
 
     Raises:
         ValueError: for a bad morphology, policy name, path or number.
+        OSError: when the GIF cannot be written.
     """
     arm = parse_spec(morphology)
     out = Path(out)
@@ -146,6 +147,8 @@ def render_rollout(
     for name, value in (("steps", steps), ("every", every)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be a positive integer; got {value!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
     if not fps > 0:
         raise ValueError(f"fps must be positive; got {fps}")
     if isinstance(policy, str):
@@ -208,7 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             fps=args.fps,
             every=args.every,
         )
-    except ValueError as err:
+    except (ValueError, OSError) as err:
         parser.error(str(err))
     outcome = "success" if summary.success else "no success"
     print(

@@ -639,7 +639,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume:
             run_dir = args.run_dir
             if not run_dir.is_dir():
-                raise FileNotFoundError(f"{run_dir} does not exist: there is no run to resume")
+                raise FileNotFoundError(f"{run_dir} is not a run directory: nothing to resume")
             with RunLock(run_dir):
                 config = _resumed_config(args, run_dir)
                 if config is None:
@@ -652,6 +652,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             config = config_from_args(args)
             run_dir = args.run_dir or _default_run_dir(config)
+            if run_dir.exists() and not run_dir.is_dir():
+                raise ValueError(f"--run-dir {run_dir} is a file; expected a directory")
             trainer = Trainer(config, run_dir, progress=not args.no_progress)
             run_dir.mkdir(parents=True, exist_ok=True)
             with RunLock(run_dir):

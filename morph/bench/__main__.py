@@ -38,7 +38,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not _available(module):
         print(f"benchmark {name!r} is not available yet ({module} does not exist)", file=sys.stderr)
         return 2
-    return int(importlib.import_module(module).main(rest) or 0)
+    try:
+        return int(importlib.import_module(module).main(rest) or 0)
+    except OSError as err:  # a results file that cannot be written, a full disk
+        print(f"morph.bench {name}: error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from morph.bench import output_path_error
 from morph.envs import physics
 from morph.envs.kinematics import batched_link_points, link_points
 from morph.envs.reacher import PlanarReacherEnv
@@ -291,6 +292,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for n in args.ns:
         if not 1 <= n <= MAX_LINKS:
             parser.error(f"--ns values must lie in [1, {MAX_LINKS}]; got {n}")
+    if args.json and (problem := output_path_error(args.json)):
+        parser.error(f"--json: {problem}")
     results = run(args.ns, args.k, steps, repeats)
     print(format_results(results))
     if args.json:

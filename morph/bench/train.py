@@ -69,6 +69,7 @@ import torch
 
 from morph.backbones import BACKBONES
 from morph.backbones.base import BackboneSpec
+from morph.bench import output_path_error
 from morph.bench.backbones import bench_case, parse_case
 from morph.bench.gemm import gemm_floor_ms, record_gemms
 from morph.config import TrainConfig
@@ -763,6 +764,8 @@ def _check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         p.error(f"--device must be cpu or cuda[:N]; got {args.device!r}")
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         p.error("--device cuda was asked for but torch.cuda.is_available() is False")
+    if args.json is not None and (problem := output_path_error(args.json)):
+        p.error(f"--json: {problem}")
     assert "medium" in MATMUL_PRECISIONS and SACConfig().matmul_precision in MATMUL_PRECISIONS
 
 

@@ -77,8 +77,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         sweep = load_sweep(args.yaml, size=args.size)
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    if args.root.exists() and not args.root.is_dir():
+        print(f"error: --root {args.root} is a file; expected a directory", file=sys.stderr)
         return 2
     if args.workers is not None and args.workers < 1:
         print(f"error: --workers must be >= 1; got {args.workers}", file=sys.stderr)

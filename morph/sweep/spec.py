@@ -494,10 +494,12 @@ def _load_document(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
         text = path.read_text()
     except FileNotFoundError:
         raise FileNotFoundError(f"sweep YAML {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise SpecError(f"sweep YAML {path} cannot be read as text: {err}") from None
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as err:
-        raise SpecError(f"{path}: not valid YAML: {err}") from None
+        raise SpecError(f"{path}: not valid YAML: {' '.join(str(err).split())}") from None
     if doc is None:
         doc = {}
     if not isinstance(doc, dict):
