@@ -259,6 +259,10 @@ def test_include_expands_each_experiment_under_its_name(tmp_path: Path) -> None:
         ("experiment: e\nstages: []\n", "non-empty list of stages"),
         ("- a\n- b\n", "top level must be a mapping"),
         ("experiment: e\nstages: [{name: s\n", "not valid YAML"),
+        (  # safe_load: a tag that would run code is refused, never constructed
+            "experiment: !!python/object/apply:os.system [echo pwned]\nstages: [{name: s}]\n",
+            "not valid YAML: could not determine a constructor for the tag",
+        ),
     ],
 )
 def test_invalid_yaml_is_explained(tmp_path: Path, text: str, match: str) -> None:
