@@ -72,7 +72,7 @@ def test_additive_term_is_uniform_on_its_interval(name: str) -> None:
     arm = PAPER_ENVS[name]
     assert arm.noise_u == DEFAULT_NOISE_U
     lo, hi = DEFAULT_NOISE_U
-    env = PlanarReacherEnv(arm)
+    env = PlanarReacherEnv(arm, horizon=1_000)  # 400 steps in one episode (step raises past it)
     try:
         env.reset(seed=3)
         theta = _actions(arm.n_links, 400, seed=4)
