@@ -44,7 +44,8 @@ class TrainConfig:
             step-0 point of a learning curve; for a fine-tune run, its zero-shot success.
         eval_episodes: episodes per morphology in periodic evaluations.
         final_eval_episodes: episodes per morphology in the final evaluation.
-        checkpoint_every: env steps between checkpoints.
+        checkpoint_every: env steps between checkpoints (0: only the final one, so a killed run
+            cannot be resumed; ``morph.train`` warns).
         save_buffer: store the replay buffer in the checkpoint for an exact resume.
         device: ``cpu`` or ``cuda``.
         init_from: checkpoint to initialise the networks from (fine-tuning), or ``None``.
@@ -91,6 +92,11 @@ class TrainConfig:
             raise ValueError(f"total_steps must be positive; got {self.total_steps}")
         if self.log_every <= 0:
             raise ValueError(f"log_every must be positive; got {self.log_every}")
+        if self.eval_every < 0 or self.checkpoint_every < 0:
+            raise ValueError(
+                "eval_every and checkpoint_every must be >= 0 (0: only at the end); got "
+                f"{self.eval_every} and {self.checkpoint_every}"
+            )
         if self.num_envs < 0:
             raise ValueError(f"num_envs must be >= 0; got {self.num_envs}")
         if self.finetune not in FINETUNE_MODES:
@@ -121,21 +127,21 @@ class TrainConfig:
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> TrainConfig:
-        """Inverse of :meth:`to_json` (unknown keys are an error)."""
+        """Inverse of :meth:`to_json`; every value is checked against its field's type (a
+        hand-edited ``config.json`` with ``"total_steps": "abc"`` is a ValueError naming the
+        field, not a TypeError later). Unknown keys are an error."""
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - names
         if unknown:
             raise ValueError(
                 f"unknown TrainConfig keys {sorted(unknown)}; expected {sorted(names)}"
             )
-        kwargs = dict(data)
-        for key in ("envs", "eval_envs", "sac_overrides", "backbone_overrides"):
-            if key in kwargs:
-                kwargs[key] = tuple(kwargs[key])
-        if "tags" in kwargs:
-            kwargs["tags"] = tuple(
-                sorted((str(k), str(v)) for k, v in dict(kwargs["tags"]).items())
-            )
+        hints = typing.get_type_hints(cls)
+        kwargs = {}
+        for key, value in data.items():
+            if key == "tags" and isinstance(value, Mapping):
+                value = sorted([k, v] for k, v in value.items())
+            kwargs[key] = _coerce(value, hints[key], key)
         return cls(**kwargs)
 
 

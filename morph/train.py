@@ -15,7 +15,9 @@ The loop (explicit, one place):
 
 A killed run resumes with ``--resume``: the checkpoint holds the networks, optimisers, log alpha,
 the replay buffer (unless ``--no-save-buffer``), every RNG state, the envs' state and the counters;
-``metrics.csv`` rows written after that checkpoint are dropped so none is duplicated.
+``metrics.csv`` rows written after that checkpoint are dropped so none is duplicated, and a
+``metrics.csv`` that lacks rows logged before it (deleted, truncated) is refused, not continued.
+One process at a time works on a run directory (:mod:`morph.run_lock`).
 """
 
 from __future__ import annotations
@@ -55,9 +57,13 @@ from morph.run_dir import (
     METRICS_FILE,
     MetricsWriter,
     atomic_write_json,
+    curve_gaps,
+    metric_steps,
     read_json,
+    temporary_files,
     write_eval_csv,
 )
+from morph.run_lock import RUN_IN_USE_EXIT_CODE, RunInUse, RunLock
 from morph.sac import SACAgent, SACConfig, updates_due
 
 
@@ -560,6 +566,7 @@ class Trainer:
                 "it off); the first update takes up to a minute",
                 flush=True,
             )
+        warnings = _run_warnings(cfg, self.sac_config, self.layout.num_envs)  # main prints them
         writer = MetricsWriter(metrics_path)
         latest_success = float("nan")
         if cfg.eval_at_start and self.step == 0:
@@ -638,6 +645,8 @@ class Trainer:
                     "stopped_by": "total_steps"
                     if self.step >= cfg.total_steps
                     else "max_wall_time",
+                    "num_updates": self.agent.num_updates,
+                    "warnings": warnings,
                     "eval": [r.as_row() for r in results],
                 },
             )
@@ -660,6 +669,46 @@ def describe_parameters(counts: dict[str, int]) -> str:
 
 def _next_multiple(step: int, every: int) -> int:
     return (step // every + 1) * every if every > 0 else sys.maxsize
+
+
+def _run_warnings(config: TrainConfig, sac: SACConfig, num_envs: int) -> list[str]:
+    """What a run is asked to do that defeats its purpose: learn nothing, or be unresumable."""
+    out = []
+    if config.checkpoint_every == 0:
+        out.append(
+            "--checkpoint-every 0: no checkpoint is written before the end, so a run killed "
+            "before it finishes cannot be resumed and starts again from step 0"
+        )
+    # The loop runs whole vector steps; the owed updates run once the buffer holds a batch.
+    last = -(-config.total_steps // num_envs) * num_envs
+    filled = min(last, sac.buffer_size, config.total_steps)
+    updates = updates_due(sac, last) if filled >= sac.batch_size else 0
+    if updates == 0 or config.total_steps <= sac.learning_starts:
+        out.append(
+            f"this run makes {updates} gradient update(s): --total-steps {config.total_steps} is "
+            f"not above sac.learning_starts {sac.learning_starts} (or the buffer never holds "
+            f"sac.batch_size {sac.batch_size}), so its networks stay (nearly) as initialised; "
+            "raise --total-steps or lower --set sac.learning_starts=N"
+        )
+    return out
+
+
+def _check_metrics_cover(path: Path, step: int, max_gap: int) -> None:
+    """Refuse to resume at ``step`` when ``metrics.csv`` lacks rows the run logged before it.
+
+    A deleted or truncated file would otherwise go on from the checkpoint's step and leave the
+    run's curve silently partial. ``max_gap`` is the longest span a complete file has without a
+    row (:func:`morph.run_dir.curve_gaps`).
+    """
+    gaps = curve_gaps(metric_steps(path), step, max_gap)
+    if not gaps:
+        return
+    a, b = gaps[0]
+    what = f"has no rows between steps {a} and {b}" if path.exists() else "does not exist"
+    raise ValueError(
+        f"cannot resume: {path} {what}, but the checkpoint is at step {step} (the metrics were "
+        "deleted or truncated); restore that file, or start the run again in a new --run-dir"
+    )
 
 
 def _where_done(done: np.ndarray, mask: np.ndarray, final: VecObs | None, nxt: VecObs) -> VecObs:
@@ -740,39 +789,94 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m morph.train``."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.resume and args.run_dir is None:
+        parser.error("--resume needs --run-dir")
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     try:
         if args.resume:
-            if args.run_dir is None:
-                parser.error("--resume needs --run-dir")
-            saved = read_json(args.run_dir / CONFIG_FILE)
-            names = set(TrainConfig.__dataclass_fields__)
-            config = TrainConfig.from_json({k: v for k, v in saved.items() if k in names})
-            if not (args.run_dir / CHECKPOINT_FILE).exists():
-                raise ValueError(f"{args.run_dir} has no {CHECKPOINT_FILE} to resume from")
-            if args.total_steps is not None and args.total_steps != config.total_steps:
-                config = _extend(args.run_dir, config, saved, args.total_steps)
-            if (args.run_dir / DONE_FILE).exists():
-                print(f"{args.run_dir} has already finished ({DONE_FILE} exists)")
-                return 0
+            run_dir = args.run_dir
+            if not run_dir.is_dir():
+                raise FileNotFoundError(f"{run_dir} is not a run directory: nothing to resume")
+            with RunLock(run_dir):
+                config = _resumed_config(args, run_dir)
+                if config is None:
+                    print(f"{run_dir} has already finished ({DONE_FILE} exists)")
+                    return 0
+                _remove_temporaries(run_dir)
+                trainer = Trainer(config, run_dir, progress=not args.no_progress)
+                _print_warnings(trainer)
+                results = trainer.run(resume=True)
         else:
             config = config_from_args(args)
-            if args.run_dir is not None and (args.run_dir / CONFIG_FILE).exists():
-                raise ValueError(
-                    f"{args.run_dir} already holds a run; pass --resume to continue it, or "
-                    "choose another --run-dir"
-                )
-        run_dir = args.run_dir or _default_run_dir(config)
-        trainer = Trainer(config, run_dir, progress=not args.no_progress)
-        results = trainer.run(resume=args.resume)
-    except (ValueError, FileNotFoundError) as err:
+            run_dir = args.run_dir or _default_run_dir(config)
+            if run_dir.exists() and not run_dir.is_dir():
+                raise ValueError(f"--run-dir {run_dir} is a file; expected a directory")
+            trainer = Trainer(config, run_dir, progress=not args.no_progress)
+            run_dir.mkdir(parents=True, exist_ok=True)
+            with RunLock(run_dir):
+                if (run_dir / CONFIG_FILE).exists():
+                    raise ValueError(
+                        f"{run_dir} already holds a run; pass --resume to continue it, or "
+                        "choose another --run-dir"
+                    )
+                _remove_temporaries(run_dir)
+                _print_warnings(trainer)
+                results = trainer.run()
+    except RunInUse as err:
+        print(f"morph.train: {err}; skipped", file=sys.stderr)
+        return RUN_IN_USE_EXIT_CODE
+    except (ValueError, OSError) as err:
         print(f"morph.train: error: {err}", file=sys.stderr)
         return 2
     print(f"\nFinal evaluation ({config.final_eval_episodes} episodes per morphology, seeds 0..):")
     print(format_table(results))
     print(f"run directory: {run_dir}")
     return 0
+
+
+def _resumed_config(args: argparse.Namespace, run_dir: Path) -> TrainConfig | None:
+    """The config of the run in ``run_dir`` (extended to ``--total-steps``), or None when it has
+    finished; call it holding the run's lock."""
+    config_path = run_dir / CONFIG_FILE
+    saved = read_json(config_path)
+    names = set(TrainConfig.__dataclass_fields__)
+    try:
+        config = TrainConfig.from_json({k: v for k, v in saved.items() if k in names})
+    except ValueError as err:
+        raise ValueError(f"{config_path}: {err}") from None
+    checkpoint = run_dir / CHECKPOINT_FILE
+    if not checkpoint.exists():
+        raise ValueError(f"{run_dir} has no {CHECKPOINT_FILE} to resume from")
+    extending = args.total_steps is not None and args.total_steps != config.total_steps
+    if (run_dir / DONE_FILE).exists() and not extending:
+        return None
+    step = int(load_checkpoint(checkpoint, expected_backbone=config.backbone, mmap=True)["step"])
+    num_envs = RunLayout.from_config(config).num_envs
+    _check_metrics_cover(run_dir / METRICS_FILE, step, config.log_every + num_envs)
+    if extending:
+        config = _extend(run_dir, config, saved, args.total_steps)
+    return config
+
+
+def _print_warnings(trainer: Trainer) -> None:
+    """Print :func:`_run_warnings` to stderr (``done.json`` records them too)."""
+    for warning in _run_warnings(trainer.config, trainer.sac_config, trainer.layout.num_envs):
+        print(f"morph.train: WARNING: {warning}", file=sys.stderr, flush=True)
+
+
+def _remove_temporaries(run_dir: Path) -> None:
+    """Delete the temporary files of writes a killed run left (holding the run's lock)."""
+    found = temporary_files(run_dir)
+    size = sum(p.stat().st_size for p in found)
+    for path in found:
+        path.unlink(missing_ok=True)
+    if found:
+        print(
+            f"morph.train: removed {len(found)} temporary file(s) ({size / 1e6:.1f} MB) left "
+            f"in {run_dir} by an interrupted write: {', '.join(p.name for p in found)}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":
