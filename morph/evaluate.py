@@ -18,13 +18,15 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from morph.checkpoint import load_checkpoint
 from morph.config import split_specs
-from morph.evaluation import evaluate_policy, format_table
+from morph.evaluation import Policy, evaluate_policy, format_markdown, format_table, scripted_policy
+from morph.export import POLICY_FORMAT, load_policy
 from morph.layout import VecObs
-from morph.morphology import MAX_LINKS, parse_env_list
+from morph.morphology import MAX_LINKS, Morphology, parse_env_list
 from morph.run_dir import CHECKPOINT_FILE, write_eval_csv
 from morph.sac import SACAgent
 
@@ -72,12 +74,49 @@ def check_device(device: str) -> None:
         )
 
 
+SCRIPTED: str = "scripted"
+"""The ``source`` that names the scripted reference controller instead of a trained agent."""
+
+
+def _policy(source: Path, device: str, arms: list[Morphology]) -> tuple[Policy, int]:
+    """The deterministic policy of ``source`` and the padded width to evaluate ``arms`` at."""
+    widest = max(m.n_links for m in arms)
+    if str(source) == SCRIPTED:
+        return scripted_policy, widest
+    path = Path(source) / CHECKPOINT_FILE if Path(source).is_dir() else Path(source)
+    data = load_checkpoint(path)
+    if data.get("kind") == POLICY_FORMAT:
+        backbone, n_max = data["backbone"], int(data["spec"]["n_max"])
+        policy: Policy = load_policy(path, device=device)
+    else:
+        agent = SACAgent.from_state_dict(data["agent"], device=device)
+        backbone, n_max = agent.backbone_name, agent.spec.n_max
+
+        def policy(obs: VecObs) -> np.ndarray:
+            return agent.act_np(obs, deterministic=True)
+
+    if backbone != "mlp":
+        n_max = max(n_max, widest)
+    too_long = [m.label for m in arms if m.n_links > n_max]
+    if too_long:
+        raise ValueError(
+            f"the {backbone} agent was built for at most {n_max} links; "
+            f"cannot evaluate {too_long} (max supported by morph: {MAX_LINKS})"
+        )
+    return policy, n_max
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
     p = argparse.ArgumentParser(
         prog="python -m morph.evaluate", description=__doc__.split("\n\n")[0]
     )
-    p.add_argument("source", type=Path, help="a run directory or a checkpoint file")
+    p.add_argument(
+        "source",
+        type=Path,
+        help=f"a run directory, a checkpoint or policy file, or '{SCRIPTED}' (the scripted "
+        "reference controller, no training)",
+    )
     p.add_argument(
         "--envs", default=",".join(f"env{i}" for i in range(1, 10)), help="morphology specs"
     )
@@ -89,6 +128,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         help="CSV path (default: SOURCE_DIR/eval-<envs>.csv, the labels joined by '_')",
+    )
+    p.add_argument(
+        "--markdown",
+        type=Path,
+        default=None,
+        help="also write the table as Markdown to this path, with the command that made it",
     )
     p.add_argument("--device", default="cpu")
     return p
@@ -106,23 +151,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.seed0 < 0:
             raise ValueError(f"--seed0 must be >= 0; got {args.seed0}")
         check_device(args.device)
-        agent, _ = load_agent(args.source, device=args.device)
         arms = parse_env_list(list(split_specs(args.envs)))
         if not isinstance(arms, list):
             raise ValueError("--envs must list morphologies, not a sampler")
-        n_max = agent.spec.n_max
-        if agent.backbone_name != "mlp":
-            n_max = max([n_max, *(m.n_links for m in arms)])
-        too_long = [m.label for m in arms if m.n_links > n_max]
-        if too_long:
-            raise ValueError(
-                f"the {agent.backbone_name} agent was built for at most {n_max} links; "
-                f"cannot evaluate {too_long} (max supported by morph: {MAX_LINKS})"
-            )
-
-        def policy(obs: VecObs):
-            return agent.act_np(obs, deterministic=True)
-
+        policy, n_max = _policy(args.source, args.device, arms)
+        if str(args.source) == SCRIPTED and args.out is None:
+            raise ValueError(f"with source '{SCRIPTED}', give --out (there is no run directory)")
         out = (
             args.out if args.out is not None else default_out(args.source, [m.label for m in arms])
         )
@@ -133,6 +167,12 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(format_table(results))
         write_eval_csv(out, [r.as_row() for r in results])
+        if args.markdown is not None:
+            args.markdown.parent.mkdir(parents=True, exist_ok=True)
+            command = " ".join(
+                ["python -m morph.evaluate", *(argv if argv is not None else sys.argv[1:])]
+            )
+            args.markdown.write_text(format_markdown(results, command))
     except (ValueError, OSError) as err:
         print(f"morph.evaluate: error: {err}", file=sys.stderr)
         return 2

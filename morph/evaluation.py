@@ -14,8 +14,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.stats import binomtest
 
-from morph.envs import MultiMorphologyVectorEnv
-from morph.layout import VecObs
+from morph.envs import MultiMorphologyVectorEnv, ScriptedReacher
+from morph.layout import TOKEN_DIM, VecObs
 from morph.morphology import THETA_MAX, Morphology
 
 Policy = Callable[[VecObs], np.ndarray]
@@ -131,3 +131,30 @@ def format_table(results: Sequence[EvalResult]) -> str:
             f"{r.mean_return:>9.1f} {steps:>7}"
         )
     return "\n".join(lines)
+
+
+def format_markdown(results: Sequence[EvalResult], command: str) -> str:
+    """A Markdown table of evaluation results (success in %), ending with the command that made it."""
+    lines = [
+        "| morphology | episodes | success | 95 % Wilson interval | mean return | steps to success |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        steps = "–" if np.isnan(r.mean_steps_to_success) else f"{r.mean_steps_to_success:.1f}"
+        lines.append(
+            f"| `{r.morphology}` | {r.episodes} | {100 * r.success_rate:.1f} % | "
+            f"[{100 * r.success_ci_low:.1f}, {100 * r.success_ci_high:.1f}] | "
+            f"{r.mean_return:.1f} | {steps} |"
+        )
+    return "\n".join([*lines, "", f"Command: `{command}`", ""])
+
+
+def scripted_policy(obs: VecObs) -> np.ndarray:
+    """The scripted controller (:class:`morph.envs.ScriptedReacher`) on padded observations, as
+    unit actions ``[K, N_max]``: a reference policy that needs no training."""
+    out = np.zeros(obs.mask.shape, dtype=np.float32)  # [K, N_max]
+    for k in range(obs.mask.shape[0]):
+        n = int(obs.mask[k].sum())
+        flat = np.concatenate([obs.tokens[k, :n].reshape(TOKEN_DIM * n), obs.globals[k]])
+        out[k, :n] = ScriptedReacher(n)(flat) / THETA_MAX
+    return out
