@@ -60,6 +60,12 @@ class TrainConfig:
             stops early and makes its final evaluation; 0 means no limit. For time-to-result
             protocols: such a run's length depends on the machine, so it is not reproducible step
             for step.
+        tensorboard: also write every ``metrics.csv`` row to TensorBoard event files in
+            ``RUN_DIR/tb``, tagged ``MORPHOLOGY/METRIC`` (:class:`morph.run_dir.TensorBoardWriter`),
+            so that ``tensorboard --logdir runs`` shows training live.
+        wandb: also log every ``metrics.csv`` row to Weights & Biases
+            (:class:`morph.run_dir.WandbWriter`); needs the ``wandb`` package, which morph does
+            not depend on.
     """
 
     backbone: str = "gru"
@@ -85,6 +91,8 @@ class TrainConfig:
     tags: tuple[tuple[str, str], ...] = ()
     n_max: int = 0
     max_wall_time: float = 0.0
+    tensorboard: bool = True
+    wandb: bool = False
 
     def __post_init__(self) -> None:
         if self.total_steps <= 0:
@@ -97,7 +105,13 @@ class TrainConfig:
             raise ValueError(f"finetune must be one of {FINETUNE_MODES}; got {self.finetune!r}")
         if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
             raise ValueError(f"device must be 'cpu' or 'cuda[:N]'; got {self.device!r}")
-        for name in ("eval_at_start", "finetune_reset_alpha", "save_buffer"):
+        for name in (
+            "eval_at_start",
+            "finetune_reset_alpha",
+            "save_buffer",
+            "tensorboard",
+            "wandb",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool; got {getattr(self, name)!r}")
         if self.eval_episodes <= 0 or self.final_eval_episodes <= 0:

@@ -8,6 +8,8 @@ A run directory holds::
     eval.csv          the final evaluation (see EVAL_COLUMNS), written by train and by evaluate
     checkpoint.pt     the latest checkpoint, replaced atomically (see morph.checkpoint)
     done.json         written last, atomically, when the run finished: its presence means done
+    tb/               TensorBoard event files mirroring metrics.csv (unless --no-tensorboard)
+    wandb_id.txt      the Weights & Biases run id (only with --wandb), so a resume continues it
 
 ``metrics.csv`` columns: ``step`` (env steps over all arms so far), ``wall_time`` (seconds since the
 run first started, summed over resumes), ``morphology`` (a preset name or spec string, or ``all``
@@ -16,24 +18,36 @@ for training losses), ``metric`` and ``value``. Metrics written by training: ``s
 ``train_success_rate`` and ``train_return`` (per training morphology, from the rollouts),
 ``critic_loss``, ``actor_loss``, ``alpha`` (per alpha group: morphology ``all`` or a label),
 ``entropy`` and ``env_steps_per_s``.
+
+Every row can also go to live dashboards, through writers passed to :class:`MetricsWriter` as
+``mirrors``: :class:`TensorBoardWriter` (tag ``MORPHOLOGY/METRIC``, e.g. ``env4/success_rate`` or
+``all/critic_loss``, at ``step``) and :class:`WandbWriter`. A resumed run hides the events its
+killed predecessor wrote after the checkpoint (TensorBoard's ``purge_step``), as
+:meth:`MetricsWriter.truncate_after` drops those rows from ``metrics.csv``.
 """
 
 from __future__ import annotations
 
 import csv
+import importlib.util
 import io
 import json
 import os
 import tempfile
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.csv"
 EVAL_FILE = "eval.csv"
 CHECKPOINT_FILE = "checkpoint.pt"
 DONE_FILE = "done.json"
+TENSORBOARD_DIR = "tb"
+WANDB_ID_FILE = "wandb_id.txt"
+
+WANDB_DEFAULT_PROJECT: str = "morph"
+"""The Weights & Biases project of a run unless ``$WANDB_PROJECT`` names another."""
 
 METRIC_COLUMNS: tuple[str, ...] = ("step", "wall_time", "morphology", "metric", "value")
 EVAL_COLUMNS: tuple[str, ...] = (
@@ -82,16 +96,28 @@ def read_json(path: Path) -> dict[str, Any]:
     return data
 
 
+class MetricSink(Protocol):
+    """Anything that takes metrics rows as :meth:`MetricsWriter.write` does."""
+
+    def write(
+        self, step: int, wall_time: float, rows: Sequence[tuple[str, str, float]]
+    ) -> None: ...
+
+    def close(self) -> None: ...
+
+
 class MetricsWriter:
     """Appends rows to ``metrics.csv``; on resume, drops rows past the checkpoint's step.
 
     Rows are flushed at once, so a killed run loses nothing written before the kill; rows written
     after the last checkpoint are removed by :meth:`truncate_after` when the run resumes, so the
-    file is neither duplicated nor truncated relative to the resumed state.
+    file is neither duplicated nor truncated relative to the resumed state. Every row written is
+    passed on to each of ``mirrors`` (see :func:`open_mirrors`), which are closed with the file.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, mirrors: Sequence[MetricSink] = ()) -> None:
         self.path = Path(path)
+        self.mirrors = tuple(mirrors)
         new = not self.path.exists() or self.path.stat().st_size == 0
         self._file = self.path.open("a", newline="")
         self._writer = csv.writer(self._file)
@@ -118,16 +144,134 @@ class MetricsWriter:
         atomic_write_bytes(path, buf.getvalue().encode())
 
     def write(self, step: int, wall_time: float, rows: Iterable[tuple[str, str, float]]) -> None:
-        """Append ``(morphology, metric, value)`` rows at ``step``."""
+        """Append ``(morphology, metric, value)`` rows at ``step`` (and pass them to the mirrors)."""
+        rows = list(rows)
         for morphology, metric, value in rows:
             self._writer.writerow(
                 (step, f"{wall_time:.3f}", morphology, metric, f"{float(value):.6g}")
             )
         self._file.flush()
+        for mirror in self.mirrors:
+            mirror.write(step, wall_time, rows)
 
     def close(self) -> None:
-        """Close the file."""
+        """Close the file and the mirrors."""
         self._file.close()
+        for mirror in self.mirrors:
+            mirror.close()
+
+
+class TensorBoardWriter:
+    """Writes metrics rows as TensorBoard scalars, tag ``MORPHOLOGY/METRIC`` at ``step``.
+
+    Args:
+        log_dir: the event files' directory (a run's is ``RUN_DIR/tb``).
+        purge_step: hide the events at this step and later that earlier sessions wrote into
+            ``log_dir`` (``SummaryWriter(purge_step=...)``): a resumed run passes its checkpoint's
+            step + 1, a new run 0.
+    """
+
+    def __init__(self, log_dir: Path, purge_step: int | None = None) -> None:
+        from torch.utils.tensorboard import SummaryWriter  # imports tensorboard: only when used
+
+        self._writer = SummaryWriter(log_dir=str(log_dir), purge_step=purge_step)
+
+    def write(self, step: int, wall_time: float, rows: Sequence[tuple[str, str, float]]) -> None:
+        """Add one scalar per row and flush, so that a dashboard shows it at once."""
+        for morphology, metric, value in rows:
+            self._writer.add_scalar(f"{morphology}/{metric}", float(value), global_step=step)
+        self._writer.flush()
+
+    def close(self) -> None:
+        """Flush and close the event file."""
+        self._writer.close()
+
+
+class WandbWriter:
+    """Logs metrics rows to a Weights & Biases run, key ``MORPHOLOGY/METRIC``, at ``step``.
+
+    The run's id is kept in ``RUN_DIR/wandb_id.txt``, so a resumed morph run continues the same
+    W&B run (``resume="allow"``); W&B ignores points logged at a step below its latest one, so
+    the steps a killed run logged after its checkpoint are not logged twice (an exact resume
+    recomputes the same values there).
+
+    Args:
+        run_dir: the run directory (W&B's own files go to ``RUN_DIR/wandb``).
+        config: the run's ``config.json`` content, stored as the W&B run config.
+        resume: continue the W&B run whose id ``wandb_id.txt`` holds, if any.
+    """
+
+    def __init__(self, run_dir: Path, config: Mapping[str, Any], resume: bool) -> None:
+        import wandb
+
+        run_dir = Path(run_dir)
+        id_file = run_dir / WANDB_ID_FILE
+        run_id = id_file.read_text().strip() if resume and id_file.exists() else ""
+        if not run_id:
+            run_id = str(wandb.util.generate_id())
+            atomic_write_bytes(id_file, (run_id + "\n").encode())
+        self._run = wandb.init(
+            project=os.environ.get("WANDB_PROJECT", WANDB_DEFAULT_PROJECT),
+            name=run_dir.name,
+            id=run_id,
+            resume="allow",
+            dir=str(run_dir),
+            config=dict(config),
+        )
+
+    def write(self, step: int, wall_time: float, rows: Sequence[tuple[str, str, float]]) -> None:
+        """Log the rows as one W&B step (rows of one step written apart are merged by W&B)."""
+        self._run.log({f"{m}/{metric}": float(value) for m, metric, value in rows}, step=step)
+
+    def close(self) -> None:
+        """Finish the W&B run."""
+        self._run.finish()
+
+
+def check_mirrors(*, tensorboard: bool, wandb: bool) -> None:
+    """Raise a one-line ``ValueError`` if a dashboard asked for lacks its package.
+
+    Called before a run writes anything, so that a missing package does not leave a run
+    directory behind.
+    """
+    if tensorboard and importlib.util.find_spec("tensorboard") is None:
+        raise ValueError(
+            "TensorBoard logging needs the tensorboard package (pip install tensorboard); "
+            "pass --no-tensorboard to train without it"
+        )
+    if wandb and importlib.util.find_spec("wandb") is None:
+        raise ValueError(
+            "--wandb needs the wandb package, which is not installed (pip install wandb)"
+        )
+
+
+def open_mirrors(
+    run_dir: Path,
+    *,
+    tensorboard: bool,
+    wandb: bool,
+    resume_step: int | None,
+    config: Mapping[str, Any],
+) -> list[MetricSink]:
+    """The dashboards a run writes its metrics rows to, besides ``metrics.csv``.
+
+    Args:
+        run_dir: the run directory.
+        tensorboard: write ``RUN_DIR/tb`` (see :class:`TensorBoardWriter`).
+        wandb: log to Weights & Biases (see :class:`WandbWriter`).
+        resume_step: the checkpoint's step when the run resumes (events after it, written by the
+            killed run, are hidden as its ``metrics.csv`` rows are dropped), None for a new run
+            (events of anything that ran in ``run_dir`` before are hidden).
+        config: the run's ``config.json`` content (for W&B).
+    """
+    check_mirrors(tensorboard=tensorboard, wandb=wandb)
+    mirrors: list[MetricSink] = []
+    if tensorboard:
+        purge = 0 if resume_step is None else resume_step + 1
+        mirrors.append(TensorBoardWriter(Path(run_dir) / TENSORBOARD_DIR, purge_step=purge))
+    if wandb:
+        mirrors.append(WandbWriter(Path(run_dir), config, resume=resume_step is not None))
+    return mirrors
 
 
 def _is_int(text: str) -> bool:

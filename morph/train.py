@@ -32,7 +32,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 import morph
 from morph import seeding
@@ -47,6 +46,7 @@ from morph.her import Hindsight
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
 from morph.morphology import THETA_MAX
 from morph.nstep import NStepQueues
+from morph.progress import TrainingProgress
 from morph.run_dir import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
@@ -55,6 +55,8 @@ from morph.run_dir import (
     METRICS_FILE,
     MetricsWriter,
     atomic_write_json,
+    check_mirrors,
+    open_mirrors,
     read_json,
     write_eval_csv,
 )
@@ -180,6 +182,20 @@ def build_parser() -> argparse.ArgumentParser:
         "the final evaluation; 0: no limit",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--tensorboard",
+        action=argparse.BooleanOptionalAction,
+        default=d.tensorboard,
+        help="also write every metrics.csv row to TensorBoard event files in RUN_DIR/tb "
+        "(tensorboard --logdir runs)",
+    )
+    p.add_argument(
+        "--wandb",
+        action=argparse.BooleanOptionalAction,
+        default=d.wandb,
+        help="also log every metrics.csv row to Weights & Biases (needs the wandb package; "
+        "project $WANDB_PROJECT, else morph)",
+    )
     return p
 
 
@@ -240,6 +256,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         tags=tuple(sorted(tags)),
         n_max=args.n_max,
         max_wall_time=args.max_wall_time,
+        tensorboard=args.tensorboard,
+        wandb=args.wandb,
     )
 
 
@@ -525,6 +543,7 @@ class Trainer:
     def run(self, resume: bool = False) -> list[EvalResult]:
         """Train to ``total_steps``, evaluate, write ``eval.csv`` and ``done.json``."""
         cfg = self.config
+        check_mirrors(tensorboard=cfg.tensorboard, wandb=cfg.wandb)  # before anything is written
         self.run_dir.mkdir(parents=True, exist_ok=True)
         metrics_path = self.run_dir / METRICS_FILE
         if resume:
@@ -557,7 +576,14 @@ class Trainer:
                 "it off); the first update takes up to a minute",
                 flush=True,
             )
-        writer = MetricsWriter(metrics_path)
+        mirrors = open_mirrors(
+            self.run_dir,
+            tensorboard=cfg.tensorboard,
+            wandb=cfg.wandb,
+            resume_step=self.step if resume else None,
+            config=self.config_json(),
+        )
+        writer = MetricsWriter(metrics_path, mirrors)
         latest_success = float("nan")
         if cfg.eval_at_start and self.step == 0:
             results = self._evaluate(writer, cfg.eval_episodes)
@@ -568,13 +594,12 @@ class Trainer:
         next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
         ep_stats = self.ep_stats
         stats = None
-        bar = tqdm(
-            total=cfg.total_steps,
-            initial=self.step,
-            unit="step",
-            disable=not self.progress,
-            dynamic_ncols=True,
-            mininterval=1.0,
+        bar = TrainingProgress(
+            cfg.total_steps,
+            self.step,
+            self.sac_config.learning_starts,
+            enabled=self.progress,
+            eval_success=latest_success,
         )
         t_last, s_last = time.perf_counter(), self.step
         t0 = time.perf_counter() - self.wall_time
@@ -592,9 +617,9 @@ class Trainer:
                 if self.hindsight is not None:
                     self._relabel(actions, stored_next, done, next_obs)
                 for i in np.flatnonzero(done):
-                    ep_stats[arms[i].label].append(
-                        (float(infos["episode_return"][i]), bool(infos["is_success"][i]))
-                    )
+                    episode = (float(infos["episode_return"][i]), bool(infos["is_success"][i]))
+                    ep_stats[arms[i].label].append(episode)
+                    bar.episode(*episode)
                 obs = next_obs
                 self.step += k
                 bar.update(k)
@@ -610,17 +635,17 @@ class Trainer:
                     writer.write(self.step, self.wall_time, _train_rows(ep_stats, stats, rate))
                     ep_stats.clear()
                     next_log = _next_multiple(self.step, cfg.log_every)
-                    bar.set_postfix(steps_s=f"{rate:.0f}", success=f"{latest_success:.2f}")
                 # A periodic evaluation due at the last step is left to the final one (one row per
                 # step and arm, from the final evaluation's episodes).
                 if cfg.eval_every and next_eval <= self.step < cfg.total_steps:
                     results = self._evaluate(writer, cfg.eval_episodes)
                     latest_success = float(np.mean([r.success_rate for r in results]))
-                    bar.set_postfix(success=f"{latest_success:.2f}")
+                    bar.evaluated(latest_success)
                     next_eval = _next_multiple(self.step, cfg.eval_every)
                 if self.step >= next_ckpt:
                     self.obs = obs
                     self.save()
+                    bar.interrupted()
                     next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
             bar.close()
             self.obs = obs

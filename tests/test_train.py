@@ -448,3 +448,50 @@ def test_max_wall_time_stops_early_and_still_evaluates(tmp_path: Path) -> None:
     assert 0 < done["step"] < 10_000_000 and done["wall_time"] >= 1
     assert (run / EVAL_FILE).exists()
     assert _train(tmp_path, "--max-wall-time", "-1", "--run-dir", str(tmp_path / "bad")) == 2
+
+
+def test_tensorboard_holds_every_metrics_row_once_also_after_a_resume(
+    tmp_path: Path, tensorboard_scalars
+) -> None:
+    """The event files in RUN_DIR/tb hold exactly the rows of metrics.csv, tag MORPHOLOGY/METRIC,
+    also when the run was resumed (here: a finished run extended)."""
+    run = tmp_path / "run"
+    common = ["--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4", "--run-dir", str(run)]
+    assert _train(tmp_path, *common, "--total-steps", "200") == 0
+    assert train.main(["--resume", "--run-dir", str(run), "--total-steps", "400",
+                       "--no-progress"]) == 0  # fmt: skip
+    from_csv = sorted(
+        (f"{r['morphology']}/{r['metric']}", int(r["step"]), float(r["value"]))
+        for r in _metric_rows(run)
+    )
+    from_tb = sorted(
+        (tag, step, value)
+        for tag, points in tensorboard_scalars(run / "tb").items()
+        for step, value in points
+    )
+    assert {"env4/success_rate", "all/critic_loss", "env4/train_return"} <= {t for t, *_ in from_tb}
+    assert [(t, s) for t, s, _ in from_tb] == [(t, s) for t, s, _ in from_csv]
+    assert [v for *_, v in from_tb] == pytest.approx([v for *_, v in from_csv], rel=1e-5)
+
+
+def test_no_tensorboard_and_a_missing_wandb(tmp_path: Path, capsys, monkeypatch) -> None:
+    import importlib.util
+
+    run = tmp_path / "run"
+    assert _train(tmp_path, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4",
+                  "--total-steps", "100", "--no-tensorboard", "--run-dir", str(run)) == 0  # fmt: skip
+    assert (run / METRICS_FILE).exists() and not (run / "tb").exists()
+    assert json.loads((run / CONFIG_FILE).read_text())["tensorboard"] is False
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *args: None if name == "wandb" else real(name)
+    )
+    other = tmp_path / "other"
+    assert _train(tmp_path, "--backbone", "mlp", "--envs", "env4", "--wandb",
+                  "--run-dir", str(other)) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "morph.train: error: --wandb needs the wandb package, which is not installed "
+        "(pip install wandb)"
+    )
+    assert not other.exists()  # nothing written
