@@ -4,7 +4,8 @@ A training checkpoint holds the actor, both critics, their targets, the optimise
 buffer and every random state: megabytes to gigabytes. A policy file holds only what acting
 needs, the actor's weights and how to rebuild it (backbone, its config, the data sizes), written
 like a checkpoint (atomically, loadable with ``torch.load(weights_only=True)``), so a trained
-agent can be shared, committed beside its results, and loaded with :func:`load_policy`.
+agent can be shared, committed beside its results, and loaded with :func:`load_policy` (also
+``morph.load_policy``), a callable on padded or flat observations.
 """
 
 from __future__ import annotations
@@ -22,15 +23,18 @@ import torch
 from morph.backbones import get_backbone
 from morph.backbones.base import BackboneSpec
 from morph.checkpoint import load_checkpoint, save_checkpoint
-from morph.layout import VecObs
+from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs, pad_flat_obs
+from morph.morphology import THETA_MAX
 from morph.run_dir import CHECKPOINT_FILE
 from morph.sac.distributions import deterministic_action
 
 POLICY_FORMAT: str = "morph-policy"
 """The ``kind`` of a policy file (a training checkpoint has none)."""
 
-Policy = Callable[[VecObs], np.ndarray]
-"""Padded observations ``[K, N_max, ...]`` -> deterministic unit actions ``[K, N_max]``."""
+Policy = Callable[[VecObs | np.ndarray], np.ndarray]
+"""Observations -> deterministic actions: a padded :class:`VecObs` ``[K, N_max, ...]`` gives
+``[K, N_max]``, a flat single-arm observation ``(4 N + 1,)`` (or ``[B, 4 N + 1]``) gives ``(N,)``
+(or ``[B, N]``); see :func:`load_policy`."""
 
 
 def policy_payload(ckpt: dict[str, Any], source: str) -> dict[str, Any]:
@@ -62,12 +66,39 @@ def export_policy(source: str | Path, out: str | Path) -> Path:
     return Path(out)
 
 
-def load_policy(path: str | Path, device: str = "cpu") -> Policy:
+def flat_to_vecobs(obs: np.ndarray) -> VecObs:
+    """Flat single-arm observations ``(4 N + G,)`` or ``[B, 4 N + G]`` (one ``N``) as a
+    :class:`VecObs` ``[B, N, ...]``; the link count is read off the width."""
+    flat = np.asarray(obs, dtype=np.float32)
+    batch = flat[None] if flat.ndim == 1 else flat  # [B, 4 N + G]
+    n, extra = divmod(batch.shape[-1] - GLOBAL_DIM, TOKEN_DIM)
+    if batch.ndim != 2 or n < 1 or extra:
+        raise ValueError(
+            f"a flat observation must have shape ({TOKEN_DIM} * N + {GLOBAL_DIM},) or "
+            f"(B, {TOKEN_DIM} * N + {GLOBAL_DIM}) for an N-link arm; got shape {flat.shape}"
+        )
+    return pad_flat_obs(list(batch), [n] * len(batch), n)
+
+
+def load_policy(path: str | Path, device: str = "cpu", *, radians: bool = False) -> Policy:
     """The deterministic policy (``tanh`` of the actor's mean) of a policy file or a checkpoint.
 
-    The returned function takes a :class:`morph.layout.VecObs` with ``N <= spec.n_max`` (any ``N``
-    for backbones without a fixed width) and returns unit actions; multiply by
-    :data:`morph.morphology.THETA_MAX` for radians.
+    The returned function takes either
+
+    * a :class:`morph.layout.VecObs` with ``N <= spec.n_max`` links (any ``N`` for backbones
+      without a fixed width), as :class:`morph.envs.MultiMorphologyVectorEnv` returns it, and
+      returns actions ``[K, N]`` (0 at padded links); or
+    * a flat single-arm observation ``(4 N + 1,)``, as :class:`morph.envs.PlanarReacherEnv`
+      returns it (:mod:`morph.layout`), or a batch ``[B, 4 N + 1]`` of arms with the same ``N``,
+      and returns actions ``(N,)`` (or ``[B, N]``).
+
+    Args:
+        path: a policy file (:func:`export_policy`), a checkpoint or a run directory.
+        device: where the actor runs.
+        radians: return radians (unit actions times :data:`morph.morphology.THETA_MAX`, what
+            ``PlanarReacherEnv.step`` and ``MultiMorphologyVectorEnv.step`` take) instead of
+            unit actions in ``[-1, 1]`` (what morph's evaluation and the adapters of
+            :mod:`morph.envs.gym_adapters` take).
     """
     p = Path(path)
     if p.is_dir():
@@ -83,13 +114,22 @@ def load_policy(path: str | Path, device: str = "cpu") -> Policy:
     actor.load_state_dict(data["actor"])
     actor.to(device).eval()
 
+    scale = THETA_MAX if radians else 1.0
+
     @torch.no_grad()
-    def policy(obs: VecObs) -> np.ndarray:
+    def act(obs: VecObs) -> np.ndarray:
         tokens = torch.as_tensor(obs.tokens, dtype=torch.float32, device=device)  # [K, N, F]
-        mask = torch.as_tensor(obs.mask, device=device)  # [K, N]
+        mask = torch.as_tensor(obs.mask, dtype=torch.bool, device=device)  # [K, N]
         globals_ = torch.as_tensor(obs.globals, dtype=torch.float32, device=device)  # [K, G]
         mean, _ = actor(tokens, mask, globals_)  # [K, N]
-        return deterministic_action(mean, mask).cpu().numpy()  # [K, N]
+        return deterministic_action(mean, mask).cpu().numpy() * scale  # [K, N]
+
+    def policy(obs: VecObs | np.ndarray) -> np.ndarray:
+        if isinstance(obs, VecObs):
+            return act(obs)  # [K, N]
+        flat = np.asarray(obs)
+        actions = act(flat_to_vecobs(flat))  # [B, N]
+        return actions[0] if flat.ndim == 1 else actions  # [N] or [B, N]
 
     return policy
 

@@ -58,3 +58,53 @@ def test_collect_keeps_the_small_artifacts_and_a_policy(tmp_path: Path) -> None:
     assert "checkpoint.pt" not in names and not (out / "exp" / "pretrain" / "gru-s1").exists()
     assert collect(root, out) == []  # already collected
     export.load_policy(kept / "policy.pt")
+
+
+@pytest.mark.parametrize("backbone", ["gru", "mlp"])
+def test_load_policy_acts_on_flat_single_arm_observations(tmp_path: Path, backbone: str) -> None:
+    import morph
+    from morph.envs import PlanarReacherEnv
+    from morph.layout import pad_flat_obs
+    from morph.morphology import THETA_MAX
+
+    run = tmp_path / "run"
+    assert train.main([*TINY, "--backbone", backbone, "--envs", "env4", "--eval-envs", "env4",
+                       "--n-max", "4", "--total-steps", "100", "--run-dir", str(run)]) == 0  # fmt: skip
+    out = tmp_path / "policy.pt"
+    assert export.main([str(run), "--out", str(out)]) == 0
+    assert morph.load_policy is export.load_policy
+    unit, radians = morph.load_policy(out), morph.load_policy(out, radians=True)
+    env = PlanarReacherEnv("env4")  # 3 links, one fewer than the networks' n_max
+    obs, _ = env.reset(seed=2)
+    flats = []
+    for _ in range(3):
+        action = unit(obs)  # (3,) unit actions
+        assert action.shape == (3,) and np.abs(action).max() <= 1.0
+        # the same as on the padded observation of that arm, padded to the run's n_max
+        padded = unit(pad_flat_obs([obs], [3], 4))  # [1, 4]
+        np.testing.assert_allclose(action, padded[0, :3], rtol=1e-5, atol=1e-6)
+        assert padded[0, 3] == 0.0
+        np.testing.assert_allclose(radians(obs), action * THETA_MAX, rtol=1e-6)
+        flats.append(obs)
+        obs, *_ = env.step(radians(obs))
+    batch = unit(np.stack(flats))  # [B, 3]
+    np.testing.assert_allclose(batch, [unit(f) for f in flats], rtol=1e-5, atol=1e-6)
+    env.close()
+    with pytest.raises(ValueError, match=r"flat observation must have shape \(4 \* N \+ 1,\)"):
+        unit(np.zeros(12))
+
+
+def test_import_morph_is_light() -> None:
+    """``import morph`` loads no submodule and no torch; ``morph.load_policy`` loads on use."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, morph\n"
+        "heavy = [m for m in ('torch', 'numpy', 'morph.export', 'morph.envs') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "assert callable(morph.load_policy) and 'morph.export' in sys.modules\n"
+        "try:\n    morph.no_such_thing\nexcept AttributeError as err:\n    print(err)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "module 'morph' has no attribute 'no_such_thing'"

@@ -160,6 +160,14 @@ class MultiMorphologyVectorEnv:
         self._check_started_for_sampler()
         return self._mask.copy()
 
+    def current_infos(self) -> list[dict[str, Any]]:
+        """Each arm's ``distance``, ``hold`` and ``is_success`` now: after an auto-reset, what
+        ``PlanarReacherEnv.reset`` returns as info for the new episode (for gymnasium adapters)."""
+        self._check_open()
+        if not self._started:
+            raise RuntimeError("call reset() before current_infos()")
+        return [episode.observation()[1] for episode in self._live_episodes()]
+
     @property
     def closed(self) -> bool:
         """Whether :meth:`close` has run."""
