@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from morph.backbones import get_backbone
 from morph.checkpoint import load_checkpoint
 from morph.config import split_specs
 from morph.evaluation import Policy, evaluate_policy, format_markdown, format_table, scripted_policy
@@ -95,7 +96,7 @@ def _policy(source: Path, device: str, arms: list[Morphology]) -> tuple[Policy, 
         def policy(obs: VecObs) -> np.ndarray:
             return agent.act_np(obs, deterministic=True)
 
-    if backbone != "mlp":
+    if not getattr(get_backbone(backbone), "fixed_width", False):
         n_max = max(n_max, widest)
     too_long = [m.label for m in arms if m.n_links > n_max]
     if too_long:

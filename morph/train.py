@@ -838,6 +838,8 @@ def main(argv: list[str] | None = None) -> int:
             if run_dir.exists() and not run_dir.is_dir():
                 raise ValueError(f"--run-dir {run_dir} is a file; expected a directory")
             trainer = Trainer(config, run_dir, progress=not args.no_progress)
+            # (a missing --wandb package is refused before the run directory is made)
+            check_mirrors(tensorboard=config.tensorboard, wandb=config.wandb)
             run_dir.mkdir(parents=True, exist_ok=True)
             with RunLock(run_dir):
                 if (run_dir / CONFIG_FILE).exists():

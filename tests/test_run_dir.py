@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import sys
+import time
 import types
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,14 @@ def test_every_row_reaches_the_mirrors_also_from_a_generator(tmp_path: Path) -> 
     assert sink.closed
 
 
+def _next_second() -> None:
+    """Wait for the next whole second. Event files are named by the second they were opened in
+    and then by a per-process counter compared as text ("...9" sorts after "...10"), so two writers
+    opened by one process within one second may be read back in the wrong order; a resumed run is
+    another process, started later."""
+    time.sleep(1.0 - time.time() % 1.0 + 0.01)
+
+
 def test_tensorboard_tags_and_a_resume_hides_what_came_after_the_checkpoint(
     tmp_path: Path, tensorboard_scalars
 ) -> None:
@@ -58,6 +67,7 @@ def test_tensorboard_tags_and_a_resume_hides_what_came_after_the_checkpoint(
     for step in range(6):
         killed.write(step, 0.0, [("env4", "success_rate", step), ("all", "critic_loss", -step)])
     killed.close()
+    _next_second()
     resumed = TensorBoardWriter(log_dir, purge_step=3 + 1)
     for step in (4, 5):
         resumed.write(step, 0.0, [("env4", "success_rate", 10 * step)])
@@ -66,6 +76,7 @@ def test_tensorboard_tags_and_a_resume_hides_what_came_after_the_checkpoint(
     assert scalars["env4/success_rate"] == [(0, 0), (1, 1), (2, 2), (3, 3), (4, 40), (5, 50)]
     assert scalars["all/critic_loss"] == [(0, 0), (1, -1), (2, -2), (3, -3)]
     # a new run in the same directory hides everything before it
+    _next_second()
     TensorBoardWriter(log_dir, purge_step=0).write(7, 0.0, [("env4", "success_rate", 1.0)])
     assert tensorboard_scalars(log_dir)["env4/success_rate"] == [(7, 1.0)]
 

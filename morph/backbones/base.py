@@ -158,6 +158,9 @@ class Backbone(Protocol):
     """The frozen dataclass of hyper-parameters (one docstring per field)."""
     presets: ClassVar[dict[str, Any]]
     """Named ``Config`` instances; must contain ``"default"`` (CPU-friendly) and ``"tiny"`` (tests)."""
+    # Optional: ``fixed_width: ClassVar[bool]``, True when the networks accept at most
+    # ``spec.n_max`` links (the ``mlp``); absent means any ``N``, so a run can evaluate such an
+    # agent zero-shot on longer arms.
     # Optional: ``compile_by_default: ClassVar[bool]``, True where ``torch.compile`` of the SAC
     # update was measured to pay for itself; ``morph.train`` then compiles long CPU runs of this
     # backbone unless told otherwise (``morph.train.auto_compile``). Absent means False.

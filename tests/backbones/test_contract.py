@@ -95,7 +95,7 @@ def real_outputs(module: nn.Module, role: str, batch: Batch) -> torch.Tensor:
 
 def max_links(backbone: Any, spec: BackboneSpec) -> int:
     """The largest N a backbone accepts in these tests."""
-    return spec.n_max if backbone.name == "mlp" else MAX_LINKS
+    return spec.n_max if getattr(backbone, "fixed_width", False) else MAX_LINKS
 
 
 # ----------------------------------------------------------------------------- contract checks
@@ -265,7 +265,9 @@ def test_contract(check: Any, name: str, overrides: dict[str, Any], role: str) -
 
 
 @pytest.mark.parametrize("role", ROLES)
-@pytest.mark.parametrize("name", [n for n in BACKBONES if n != "mlp"])
+@pytest.mark.parametrize(
+    "name", [n for n in BACKBONES if not getattr(get_backbone(n), "fixed_width", False)]
+)
 def test_accepts_more_links_than_n_max(name: str, role: str) -> None:
     backbone = get_backbone(name)
     module = build(backbone, role, make_spec(4), tiny(backbone))
@@ -277,7 +279,10 @@ def test_accepts_more_links_than_n_max(name: str, role: str) -> None:
 
 
 @pytest.mark.parametrize("role", ROLES)
-@pytest.mark.parametrize(("name", "overrides"), [c for c in CASES if c.values[0] != "mlp"])
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [c for c in CASES if not getattr(get_backbone(str(c.values[0])), "fixed_width", False)],
+)
 def test_padding_position_is_irrelevant(name: str, overrides: dict[str, Any], role: str) -> None:
     """Sequence/graph/set backbones do not rely on real links coming first in a row."""
     backbone = get_backbone(name)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -27,9 +28,7 @@ def finished_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _copy(run: Path, dest: Path) -> Path:
-    dest.mkdir()
-    for path in run.iterdir():
-        (dest / path.name).write_bytes(path.read_bytes())
+    shutil.copytree(run, dest)  # (with its tb/ event files)
     return dest
 
 
