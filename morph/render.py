@@ -4,7 +4,7 @@
 
     python -m morph.render --morphology env8 --out arm.gif [--policy random|scripted]
                            [--steps 200] [--seed 0] [--size 240] [--fps 30] [--every 2]
-                           [--checkpoint RUN_DIR_OR_CHECKPOINT]
+                           [--checkpoint RUN_DIR_CHECKPOINT_OR_POLICY_FILE]
 
 Frames are top-down views from PyBullet's software renderer (headless); ``--every 2`` at
 ``--fps 30`` plays the 60 Hz control rate in real time. The rollout stops when the episode ends.
@@ -58,7 +58,9 @@ POLICIES: dict[str, Callable[[int, int], Policy]] = {
 
 
 def checkpoint_policy(path: Path, n_links: int) -> Policy:
-    """A trained agent (deterministic actions) loaded with :func:`morph.evaluate.load_agent`.
+    """A trained agent (deterministic actions): a policy file (:mod:`morph.export`), loaded with
+    :func:`morph.export.load_policy`, or a checkpoint or run directory, loaded with
+    :func:`morph.evaluate.load_agent`.
 
     Raises:
         ValueError: if the agent code is not available or the file is not a checkpoint.
@@ -68,6 +70,12 @@ def checkpoint_policy(path: Path, n_links: int) -> Policy:
         raise ValueError(
             f"checkpoint {str(path)!r} does not exist; expected a run directory or file"
         )
+    if path.is_file():
+        from morph.checkpoint import load_checkpoint
+        from morph.export import POLICY_FORMAT, load_policy
+
+        if load_checkpoint(path).get("kind") == POLICY_FORMAT:
+            return load_policy(path, radians=True)  # flat [4N + 1] -> [N] radians
     try:
         from morph.evaluate import load_agent
     except ImportError as err:

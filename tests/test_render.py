@@ -94,3 +94,42 @@ def test_checkpoint_hook_renders_a_saved_agent(tmp_path: Path) -> None:
     assert action.shape == (3,) and np.abs(action).max() <= 0.2 + 1e-6
     summary = render_rollout("env4", tmp_path / "agent.gif", policy, steps=4, size=32)
     assert summary.steps == 4
+
+
+@pytest.mark.slow
+def test_checkpoint_hook_renders_a_policy_file(tmp_path: Path) -> None:
+    sac = pytest.importorskip("morph.sac")
+    from morph.backbones import BackboneSpec
+    from morph.checkpoint import save_checkpoint
+    from morph.export import export_policy
+    from morph.layout import GLOBAL_DIM, TOKEN_DIM
+    from morph.render import checkpoint_policy
+
+    agent = sac.SACAgent("mlp", BackboneSpec(TOKEN_DIM, GLOBAL_DIM, 4), seed=0)
+    ckpt = tmp_path / "checkpoint.pt"
+    save_checkpoint(ckpt, {"backbone": "mlp", "agent": agent.state_dict(), "n_max": 4})
+    policy_file = export_policy(ckpt, tmp_path / "policy.pt")
+    obs = np.linspace(-1.0, 1.0, 13, dtype=np.float32)
+    from_file = checkpoint_policy(policy_file, 3)(obs)
+    from_checkpoint = checkpoint_policy(ckpt, 3)(obs)
+    assert from_file.shape == (3,) and np.abs(from_file).max() <= 0.2 + 1e-6
+    np.testing.assert_allclose(from_file, from_checkpoint, atol=1e-6)
+    out = tmp_path / "policy.gif"
+    assert (
+        main(
+            [
+                "--morphology",
+                "env4",
+                "--out",
+                str(out),
+                "--steps",
+                "3",
+                "--size",
+                "32",
+                "--checkpoint",
+                str(policy_file),
+            ]
+        )
+        == 0
+    )
+    assert out.is_file()
