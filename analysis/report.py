@@ -33,6 +33,7 @@ import pandas as pd
 
 from analysis import aggregate, stats, tables
 from analysis.load import RunTable, load_runs, relative_to
+from morph.cli import HelpFormatter
 
 PROFILE_TAUS: int = 21
 """Thresholds of the performance profiles: ``np.linspace(0, 1, PROFILE_TAUS)``."""
@@ -41,7 +42,9 @@ PROFILE_TAUS: int = 21
 def build_parser() -> argparse.ArgumentParser:
     """The command-line parser."""
     p = argparse.ArgumentParser(
-        prog="python -m analysis.report", description="Figures and tables from run directories."
+        prog="python -m analysis.report",
+        description="Figures and tables from run directories.",
+        formatter_class=HelpFormatter,
     )
     p.add_argument("runs_dir", type=Path, help="root to walk for run directories (config.json)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
@@ -49,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--reps",
         type=int,
         default=aggregate.DEFAULT_REPS,
-        help=f"bootstrap replications (default {aggregate.DEFAULT_REPS})",
+        help="bootstrap replications",
     )
     p.add_argument(
         "--bootstrap-seed",
@@ -61,20 +64,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--threshold",
         type=float,
         default=stats.DEFAULT_THRESHOLD,
-        help="success rate of sample complexity (default 0.9)",
+        help="success rate (0-1) whose first crossing is a run's sample complexity",
     )
     p.add_argument(
         "--paper",
         type=Path,
         default=None,
-        help="the paper's numbers (default baselines/paper_results.csv)",
+        help="the paper's numbers (default: baselines/paper_results.csv)",
     )
     p.add_argument(
         "--where",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="keep runs with this tag (repeatable), e.g. size=full",
+        help="keep runs with this tag (repeatable), e.g. size=full (default: every run)",
     )
     p.add_argument(
         "--include-unfinished", action="store_true", help="also read runs without done.json"

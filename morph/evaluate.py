@@ -23,6 +23,7 @@ import torch
 
 from morph.backbones import get_backbone
 from morph.checkpoint import load_checkpoint
+from morph.cli import HelpFormatter
 from morph.config import split_specs
 from morph.evaluation import Policy, evaluate_policy, format_markdown, format_table, scripted_policy
 from morph.export import POLICY_FORMAT, load_policy
@@ -110,7 +111,9 @@ def _policy(source: Path, device: str, arms: list[Morphology]) -> tuple[Policy, 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
     p = argparse.ArgumentParser(
-        prog="python -m morph.evaluate", description=__doc__.split("\n\n")[0]
+        prog="python -m morph.evaluate",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=HelpFormatter,
     )
     p.add_argument(
         "source",
@@ -119,24 +122,30 @@ def build_parser() -> argparse.ArgumentParser:
         "reference controller, no training)",
     )
     p.add_argument(
-        "--envs", default=",".join(f"env{i}" for i in range(1, 10)), help="morphology specs"
+        "--envs",
+        default=",".join(f"env{i}" for i in range(1, 10)),
+        help="arms to evaluate: presets or spec strings, comma-separated",
     )
-    p.add_argument("--episodes", type=int, default=200)
-    p.add_argument("--seed0", type=int, default=0, help="seed of the first episode")
+    p.add_argument("--episodes", type=int, default=200, help="episodes per arm")
+    p.add_argument(
+        "--seed0", type=int, default=0, help="env seed of the first episode (then +1 each)"
+    )
     p.add_argument("--num-envs", type=int, default=50, help="episodes run side by side")
     p.add_argument(
         "--out",
         type=Path,
         default=None,
-        help="CSV path (default: SOURCE_DIR/eval-<envs>.csv, the labels joined by '_')",
+        help="CSV path (default: SOURCE_DIR/eval-<envs>.csv, the labels joined by '_'; "
+        f"required with source '{SCRIPTED}')",
     )
     p.add_argument(
         "--markdown",
         type=Path,
         default=None,
-        help="also write the table as Markdown to this path, with the command that made it",
+        help="also write the table as Markdown to this path, with the command that made it "
+        "(default: none)",
     )
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", default="cpu", help="where the policy runs: cpu or cuda[:N]")
     return p
 
 

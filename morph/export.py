@@ -23,6 +23,7 @@ import torch
 from morph.backbones import get_backbone
 from morph.backbones.base import BackboneSpec
 from morph.checkpoint import load_checkpoint, save_checkpoint
+from morph.cli import HelpFormatter
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs, pad_flat_obs
 from morph.morphology import THETA_MAX
 from morph.run_dir import CHECKPOINT_FILE
@@ -134,12 +135,21 @@ def load_policy(path: str | Path, device: str = "cpu", *, radians: bool = False)
     return policy
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m morph.export``."""
-    p = argparse.ArgumentParser(prog="python -m morph.export", description=__doc__.split("\n\n")[0])
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    p = argparse.ArgumentParser(
+        prog="python -m morph.export",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=HelpFormatter,
+    )
     p.add_argument("source", type=Path, help="a run directory or a checkpoint file")
     p.add_argument("--out", type=Path, required=True, help="the policy file to write")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m morph.export``."""
+    args = build_parser().parse_args(argv)
     try:
         out = export_policy(args.source, args.out)
     except (ValueError, FileNotFoundError) as err:

@@ -25,6 +25,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 
+from morph.cli import HelpFormatter
 from morph.envs.reacher import RENDER_SIZE, PlanarReacherEnv
 from morph.envs.scripted import ScriptedReacher
 from morph.envs.task import HORIZON
@@ -189,20 +190,48 @@ def render_rollout(
     return RolloutSummary(out, taken, len(frames), success, total)
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    parser = argparse.ArgumentParser(
+        prog="python -m morph.render",
+        description=__doc__.split("\n")[0],
+        formatter_class=HelpFormatter,
+    )
+    parser.add_argument(
+        "--morphology", required=True, help="the arm: a preset (env1 ... env9) or a spec string"
+    )
+    parser.add_argument("--out", required=True, type=Path, help="the GIF to write")
+    parser.add_argument(
+        "--policy",
+        default="scripted",
+        choices=sorted(POLICIES),
+        help="a built-in policy: the scripted reference controller or uniform random actions",
+    )
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="a trained agent instead of --policy: a run directory, checkpoint or policy file "
+        "(default: none)",
+    )
+    parser.add_argument(
+        "--steps", type=int, default=HORIZON, help="most control steps (the episode may end sooner)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="env seed (and the random policy's)")
+    parser.add_argument("--size", type=int, default=RENDER_SIZE, help="frame side in pixels")
+    parser.add_argument("--fps", type=float, default=30.0, help="GIF frame rate")
+    parser.add_argument(
+        "--every",
+        type=int,
+        default=2,
+        help="keep every n-th step's frame (the first and last are always kept)",
+    )
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The command-line interface; returns the exit status."""
-    parser = argparse.ArgumentParser(
-        prog="python -m morph.render", description=__doc__.split("\n")[0]
-    )
-    parser.add_argument("--morphology", required=True, help="preset (env1..env9) or spec string")
-    parser.add_argument("--out", required=True, type=Path, help="GIF path")
-    parser.add_argument("--policy", default="scripted", choices=sorted(POLICIES))
-    parser.add_argument("--checkpoint", type=Path, default=None, help="a trained agent instead")
-    parser.add_argument("--steps", type=int, default=HORIZON)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--size", type=int, default=RENDER_SIZE)
-    parser.add_argument("--fps", type=float, default=30.0)
-    parser.add_argument("--every", type=int, default=2)
+    parser = build_parser()
     args = parser.parse_args(argv)
     try:
         arm = parse_spec(args.morphology)

@@ -41,6 +41,7 @@ from morph.backbones import get_backbone
 from morph.backbones.base import BackboneSpec
 from morph.buffer import ReplayBuffer
 from morph.checkpoint import capture_rng_state, load_checkpoint, restore_rng_state, save_checkpoint
+from morph.cli import HelpFormatter
 from morph.config import FINETUNE_MODES, RunLayout, TrainConfig, apply_overrides, split_specs
 from morph.envs import MultiMorphologyVectorEnv
 from morph.evaluation import EvalResult, evaluate_policy, format_table
@@ -75,10 +76,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m morph.train",
         description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
-    p.add_argument("--backbone", default=d.backbone, help="registered backbone name")
-    p.add_argument("--preset", default=d.preset, help="backbone preset (default, tiny, paper)")
+    p.add_argument(
+        "--backbone", default=d.backbone, help="registered backbone (morph.backbones.BACKBONES)"
+    )
+    p.add_argument(
+        "--preset",
+        default=d.preset,
+        help="the backbone's size preset: default or tiny; for gru also paper (the paper's "
+        "networks) and paper-ln (the same with LayerNorm critics)",
+    )
     p.add_argument(
         "--envs", default=",".join(d.envs), help="training morphologies: specs or one sampler"
     )
@@ -87,12 +95,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--total-steps",
         type=int,
         default=None,
-        help=f"env steps over all arms (default {d.total_steps}); with --resume, a larger value "
-        "than the run's extends it, even once it has finished",
+        help=f"env steps over all arms (default: {d.total_steps}; with --resume, the run's own); "
+        "with --resume, a larger value than the run's extends it, even once it has finished",
     )
-    p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument(
-        "--run-dir", type=Path, default=None, help="default: runs/<backbone>-s<seed>-<time>"
+        "--seed",
+        type=int,
+        default=d.seed,
+        help="seed of everything: envs, networks, buffer sampling, exploration",
+    )
+    p.add_argument(
+        "--run-dir",
+        type=Path,
+        default=None,
+        help="the run directory (default: runs/<backbone>-s<seed>-<time>)",
     )
     p.add_argument(
         "--num-envs",
@@ -104,7 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--updates-per-step",
         type=float,
         default=None,
-        help="gradient updates per arm-step (sac.updates_per_step)",
+        help="gradient updates per arm-step (default: sac.updates_per_step, "
+        f"{SACConfig.updates_per_step})",
     )
     p.add_argument(
         "--log-every",
@@ -112,7 +129,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=d.log_every,
         help="env steps between rows of training metrics",
     )
-    p.add_argument("--eval-every", type=int, default=d.eval_every)
+    p.add_argument(
+        "--eval-every",
+        type=int,
+        default=d.eval_every,
+        help="env steps between periodic evaluations (0: only the final one)",
+    )
     p.add_argument(
         "--eval-at-start",
         action=argparse.BooleanOptionalAction,
@@ -120,9 +142,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="also evaluate at step 0 (default: on with --init-from, where it is the zero-shot "
         "point of the fine-tune curve; off otherwise)",
     )
-    p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
-    p.add_argument("--final-eval-episodes", type=int, default=d.final_eval_episodes)
-    p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
+    p.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=d.eval_episodes,
+        help="episodes per arm in each periodic evaluation (env seeds 0 ... E-1)",
+    )
+    p.add_argument(
+        "--final-eval-episodes",
+        type=int,
+        default=d.final_eval_episodes,
+        help="episodes per arm in the final evaluation (eval.csv)",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=d.checkpoint_every,
+        help="env steps between checkpoints (0: only the final one, so a killed run cannot resume)",
+    )
     p.add_argument(
         "--no-save-buffer", action="store_true", help="leave the replay buffer out of checkpoints"
     )
@@ -141,7 +178,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=d.n_max,
         help="largest link count the networks accept (0: from the envs)",
     )
-    p.add_argument("--init-from", default=None, help="checkpoint (or run dir) to fine-tune from")
+    p.add_argument(
+        "--init-from",
+        default=None,
+        help="checkpoint or run directory to fine-tune from (default: none, train from scratch)",
+    )
     p.add_argument(
         "--finetune",
         default=d.finetune,
@@ -161,7 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="sac.FIELD=V or backbone.FIELD=V (repeatable)",
+        help="override a field of the SAC config (morph/sac/config.py) or of the backbone's "
+        "preset: sac.FIELD=V or backbone.FIELD=V (repeatable; default: none)",
     )
     p.add_argument(
         "--tag",
@@ -169,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="label stored in config.json (repeatable)",
+        help="label stored in config.json (repeatable; default: none)",
     )
     p.add_argument(
         "--resume", action="store_true", help="continue the run in --run-dir from its checkpoint"

@@ -32,6 +32,7 @@ from torch.nn.utils.rnn import pack_padded_sequence
 
 from morph.backbones import BACKBONES, BackboneSpec, count_parameters, get_backbone, get_preset
 from morph.backbones.gru import MaskedGRU
+from morph.cli import HelpFormatter
 from morph.config import apply_overrides
 from morph.layout import GLOBAL_DIM, TOKEN_DIM
 
@@ -203,19 +204,43 @@ def _fmt(times: tuple[float, float]) -> str:
     return f"{times[0]:.2f} / {times[1]:.2f}"
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    parser = argparse.ArgumentParser(
+        prog="python -m morph.bench backbones",
+        description=__doc__.split("\n")[0],
+        formatter_class=HelpFormatter,
+    )
+    parser.add_argument(
+        "--cases",
+        nargs="+",
+        default=None,
+        metavar="BACKBONE:PRESET[:F=V,...]",
+        help="backbone:preset pairs, optionally with config overrides, e.g. "
+        "mlp:default:critic_layer_norm=false (default: every backbone's default preset and "
+        "gru:paper)",
+    )
+    parser.add_argument("--batch", type=int, default=256, help="batch size")
+    parser.add_argument("--links", type=int, default=4, help="links per arm (all arms full)")
+    parser.add_argument(
+        "--repeats", type=int, default=7, help="timed repeats (median and min reported)"
+    )
+    parser.add_argument(
+        "--iters", type=int, default=20, help="forward+backward passes per repeat (their mean)"
+    )
+    parser.add_argument("--warmup", type=int, default=5, help="untimed passes before timing")
+    parser.add_argument(
+        "--threads", type=int, default=0, help="torch intra-op threads (0: torch's default)"
+    )
+    parser.add_argument(
+        "--compare-gru", action="store_true", help="also time the GRU encoder implementations"
+    )
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print a table; returns the exit status."""
-    parser = argparse.ArgumentParser(
-        prog="morph.bench backbones", description=__doc__.split("\n")[0]
-    )
-    parser.add_argument("--cases", nargs="+", default=None, metavar="BACKBONE:PRESET[:F=V,...]")
-    parser.add_argument("--batch", type=int, default=256)
-    parser.add_argument("--links", type=int, default=4)
-    parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--iters", type=int, default=20)
-    parser.add_argument("--warmup", type=int, default=5)
-    parser.add_argument("--threads", type=int, default=0)
-    parser.add_argument("--compare-gru", action="store_true")
+    parser = build_parser()
     args = parser.parse_args(argv)
     for flag in ("batch", "links", "repeats", "iters"):
         if getattr(args, flag) <= 0:

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from morph.bench import output_path_error
+from morph.cli import HelpFormatter
 from morph.envs import physics
 from morph.envs.bullet import p
 from morph.envs.kinematics import batched_link_points, link_points
@@ -274,15 +275,49 @@ def format_results(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    parser = argparse.ArgumentParser(
+        prog="python -m morph.bench env",
+        description=__doc__.split("\n")[0],
+        formatter_class=HelpFormatter,
+    )
+    parser.add_argument(
+        "--ns",
+        type=int,
+        nargs="+",
+        default=list(DEFAULT_NS),
+        metavar="N",
+        help=f"link counts (arms of N links of length L) (default: {' '.join(map(str, DEFAULT_NS))})",
+    )
+    parser.add_argument(
+        "--k", type=int, default=16, help="arms in the vector env and in the NumPy floor"
+    )
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="control steps per timed repeat (default: 1000, 200 with --quick)",
+    )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=None,
+        help="timed repeats; each figure is the fastest (default: 5, 1 with --quick)",
+    )
+    parser.add_argument("--quick", action="store_true", help="short run (200 steps, 1 repeat)")
+    parser.add_argument(
+        "--json",
+        default=None,
+        metavar="PATH",
+        help="also write the results as JSON to PATH (default: none)",
+    )
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print the tables; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="morph.bench env", description=__doc__.split("\n")[0])
-    parser.add_argument("--ns", type=int, nargs="+", default=list(DEFAULT_NS), metavar="N")
-    parser.add_argument("--k", type=int, default=16, help="arms in the vector env")
-    parser.add_argument("--steps", type=int, default=None, help="steps per repeat")
-    parser.add_argument("--repeats", type=int, default=None)
-    parser.add_argument("--quick", action="store_true", help="short run (200 steps, 1 repeat)")
-    parser.add_argument("--json", default=None, metavar="PATH", help="also write JSON results")
+    parser = build_parser()
     args = parser.parse_args(argv)
     steps = args.steps if args.steps is not None else (200 if args.quick else 1000)
     repeats = args.repeats if args.repeats is not None else (1 if args.quick else 5)

@@ -72,6 +72,7 @@ from morph.backbones.base import BackboneSpec
 from morph.bench import output_path_error
 from morph.bench.backbones import bench_case, parse_case
 from morph.bench.gemm import gemm_floor_ms, record_gemms
+from morph.cli import HelpFormatter
 from morph.config import TrainConfig
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
 from morph.provenance import git_commit
@@ -723,28 +724,45 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m morph.bench train",
         description=__doc__.split("\n")[0],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     p.add_argument("--steps", type=int, default=1500, help="env steps per run (all arms)")
     p.add_argument("--learning-starts", type=int, default=1000, help="random warm-up steps")
-    p.add_argument("--backbones", type=_csv(_backbone), default=list(BACKBONES), help="morph rows")
+    p.add_argument(
+        "--backbones",
+        type=_csv(_backbone),
+        default=list(BACKBONES),
+        help=f"morph rows, comma-separated (default: {','.join(BACKBONES)})",
+    )
     p.add_argument("--sb3", action=argparse.BooleanOptionalAction, default=True, help="SB3 row")
-    p.add_argument("--arms", type=_csv(int), default=[4, 8], help="extra mlp rows with K arms")
+    p.add_argument(
+        "--arms",
+        type=_csv(int),
+        default=[4, 8],
+        help="extra mlp rows with K arms, comma-separated (default: 4,8)",
+    )
     p.add_argument("--bf16", action="store_true", help="extra rows with matmul_precision=medium")
     p.add_argument("--compile", action="store_true", help="extra rows with SACConfig.compile")
     p.add_argument("--repeats", type=int, default=3, help="interleaved repeats (medians reported)")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (0: keep)")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of every run")
     p.add_argument(
         "--no-throughput", dest="throughput", action="store_false", help="skip the main table"
     )
     p.add_argument("--scaling", action="store_true", help="also the scaling tables")
     p.add_argument("--scaling-steps", type=int, default=100, help="timed steps per scaling run")
-    p.add_argument("--scaling-learning-starts", type=int, default=300)
+    p.add_argument(
+        "--scaling-learning-starts",
+        type=int,
+        default=300,
+        help="random warm-up steps of each scaling run",
+    )
     p.add_argument("--memory", action="store_true", help="also the memory probe")
     p.add_argument("--memory-steps", type=int, default=200, help="steps with updates in the probe")
-    p.add_argument("--json", type=Path, default=None, help="write every result here")
+    p.add_argument(
+        "--json", type=Path, default=None, help="write every result here (default: none)"
+    )
     return p
 
 

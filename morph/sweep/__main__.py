@@ -17,6 +17,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from morph.cli import HelpFormatter
 from morph.sweep.executors import EXECUTORS, make_executor
 from morph.sweep.index import INDEX_CSV, STATUS_DONE
 from morph.sweep.runner import plan, run_sweep, summarise
@@ -31,32 +32,34 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m morph.sweep",
         description="Expand a sweep YAML (grid x stages) into runs and execute them idempotently.",
+        formatter_class=HelpFormatter,
     )
     p.add_argument("yaml", type=Path, help="experiment or composite YAML, e.g. baselines/a_*.yaml")
     p.add_argument(
         "--executor",
         choices=sorted(EXECUTORS),
         default="local",
-        help="where runs execute (default local: a process pool)",
+        help="where runs execute: local (a process pool) or ray",
     )
     p.add_argument(
         "--workers",
         type=int,
         default=None,
-        help="runs at once (local) or CPUs of a local Ray; default: the CPU count",
+        help="runs at once (local) or CPUs of a local Ray (default: the CPU count)",
     )
     p.add_argument(
         "--address",
         default=None,
-        help="join this Ray cluster (ray executor), e.g. 'auto' or 'ray://host:10001'",
+        help="join this Ray cluster (ray executor), e.g. 'auto' or 'ray://host:10001' "
+        "(default: none, start a local Ray)",
     )
     p.add_argument(
         "--size",
         default=DEFAULT_SIZE,
-        help=f"a size of the YAML, e.g. smoke or full (default {DEFAULT_SIZE})",
+        help="a size of the YAML, e.g. smoke or full",
     )
     p.add_argument(
-        "--root", type=Path, default=Path(DEFAULT_ROOT), help=f"run root (default {DEFAULT_ROOT}/)"
+        "--root", type=Path, default=Path(DEFAULT_ROOT), help="run root: the runs go under it"
     )
     p.add_argument(
         "--retry-failed",

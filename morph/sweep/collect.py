@@ -15,6 +15,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from morph.cli import HelpFormatter
 from morph.export import export_policy
 from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE, DONE_FILE, EVAL_FILE, METRICS_FILE
 
@@ -45,14 +46,21 @@ def collect(root: Path, out: Path) -> list[Path]:
     return written
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m morph.sweep.collect``."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
     p = argparse.ArgumentParser(
-        prog="python -m morph.sweep.collect", description=__doc__.split("\n\n")[0]
+        prog="python -m morph.sweep.collect",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=HelpFormatter,
     )
     p.add_argument("root", type=Path, help="a sweep's run root (or any directory of runs)")
     p.add_argument("--out", type=Path, required=True, help="where the artifacts go")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m morph.sweep.collect``."""
+    args = build_parser().parse_args(argv)
     try:
         written = collect(args.root, args.out)
     except (ValueError, FileNotFoundError) as err:
