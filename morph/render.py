@@ -4,7 +4,7 @@
 
     python -m morph.render --morphology env8 --out arm.gif [--policy random|scripted]
                            [--steps 200] [--seed 0] [--size 240] [--fps 30] [--every 2]
-                           [--checkpoint RUN_DIR_OR_CHECKPOINT]
+                           [--checkpoint RUN_DIR_CHECKPOINT_OR_POLICY_FILE]
 
 Frames are top-down views from PyBullet's software renderer (headless); ``--every 2`` at
 ``--fps 30`` plays the 60 Hz control rate in real time. The rollout stops when the episode ends.
@@ -25,6 +25,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 
+from morph.cli import HelpFormatter
 from morph.envs.reacher import RENDER_SIZE, PlanarReacherEnv
 from morph.envs.scripted import ScriptedReacher
 from morph.envs.task import HORIZON
@@ -58,7 +59,9 @@ POLICIES: dict[str, Callable[[int, int], Policy]] = {
 
 
 def checkpoint_policy(path: Path, n_links: int) -> Policy:
-    """A trained agent (deterministic actions) loaded with :func:`morph.evaluate.load_agent`.
+    """A trained agent (deterministic actions): a policy file (:mod:`morph.export`), loaded with
+    :func:`morph.export.load_policy`, or a checkpoint or run directory, loaded with
+    :func:`morph.evaluate.load_agent`.
 
     Raises:
         ValueError: if the agent code is not available or the file is not a checkpoint.
@@ -68,6 +71,12 @@ def checkpoint_policy(path: Path, n_links: int) -> Policy:
         raise ValueError(
             f"checkpoint {str(path)!r} does not exist; expected a run directory or file"
         )
+    if path.is_file():
+        from morph.checkpoint import load_checkpoint
+        from morph.export import POLICY_FORMAT, load_policy
+
+        if load_checkpoint(path).get("kind") == POLICY_FORMAT:
+            return load_policy(path, radians=True)  # flat [4N + 1] -> [N] radians
     try:
         from morph.evaluate import load_agent
     except ImportError as err:
@@ -181,20 +190,48 @@ def render_rollout(
     return RolloutSummary(out, taken, len(frames), success, total)
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    parser = argparse.ArgumentParser(
+        prog="python -m morph.render",
+        description=__doc__.split("\n")[0],
+        formatter_class=HelpFormatter,
+    )
+    parser.add_argument(
+        "--morphology", required=True, help="the arm: a preset (env1 ... env9) or a spec string"
+    )
+    parser.add_argument("--out", required=True, type=Path, help="the GIF to write")
+    parser.add_argument(
+        "--policy",
+        default="scripted",
+        choices=sorted(POLICIES),
+        help="a built-in policy: the scripted reference controller or uniform random actions",
+    )
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="a trained agent instead of --policy: a run directory, checkpoint or policy file "
+        "(default: none)",
+    )
+    parser.add_argument(
+        "--steps", type=int, default=HORIZON, help="most control steps (the episode may end sooner)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="env seed (and the random policy's)")
+    parser.add_argument("--size", type=int, default=RENDER_SIZE, help="frame side in pixels")
+    parser.add_argument("--fps", type=float, default=30.0, help="GIF frame rate")
+    parser.add_argument(
+        "--every",
+        type=int,
+        default=2,
+        help="keep every n-th step's frame (the first and last are always kept)",
+    )
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The command-line interface; returns the exit status."""
-    parser = argparse.ArgumentParser(
-        prog="python -m morph.render", description=__doc__.split("\n")[0]
-    )
-    parser.add_argument("--morphology", required=True, help="preset (env1..env9) or spec string")
-    parser.add_argument("--out", required=True, type=Path, help="GIF path")
-    parser.add_argument("--policy", default="scripted", choices=sorted(POLICIES))
-    parser.add_argument("--checkpoint", type=Path, default=None, help="a trained agent instead")
-    parser.add_argument("--steps", type=int, default=HORIZON)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--size", type=int, default=RENDER_SIZE)
-    parser.add_argument("--fps", type=float, default=30.0)
-    parser.add_argument("--every", type=int, default=2)
+    parser = build_parser()
     args = parser.parse_args(argv)
     try:
         arm = parse_spec(args.morphology)
