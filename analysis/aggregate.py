@@ -2,7 +2,7 @@
 probability of improvement, performance profiles.
 
 Scores are final success rates in ``[0, 1]`` (``eval.csv``). A *task* is one
-(experiment, stage, condition, morphology) cell that every compared backbone has; a backbone's
+(experiment, stage, condition, variant, morphology) cell that every compared backbone has; a backbone's
 score matrix is ``[seeds, tasks]`` over the seeds that have every task.
 
 Reproducibility: rliable 1.2.0 draws its bootstrap indices from numpy's *global* generator
@@ -25,8 +25,8 @@ from rliable import metrics
 
 from analysis.load import RunTable
 
-TASK_KEYS: tuple[str, ...] = ("experiment", "stage", "condition", "morphology")
-"""Columns that identify one task."""
+TASK_KEYS: tuple[str, ...] = ("experiment", "stage", "condition", "variant", "morphology")
+"""Columns that identify one task (``variant``: which group of seeds, :mod:`analysis.load`)."""
 
 AGGREGATES: Mapping[str, object] = {
     "IQM": metrics.aggregate_iqm,

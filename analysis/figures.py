@@ -16,6 +16,8 @@ import seaborn as sns
 from matplotlib.figure import Figure
 from rliable import plot_utils
 
+from analysis.stats import model_names
+
 FIGURE_FORMATS: tuple[str, ...] = ("png", "pdf")
 """Every figure is written in these formats."""
 
@@ -49,6 +51,7 @@ def transfer_curves(
     data = aligned.assign(
         panel=aligned["stage"].astype(str) + " \u2192 " + aligned["target"].astype(str),
         success=100.0 * aligned["value"],
+        condition=model_names(aligned),
     )
     grid = sns.relplot(
         data=data,
@@ -76,7 +79,8 @@ def transfer_curves(
 def sample_complexity_bars(per_run: pd.DataFrame, experiment: str, threshold: float) -> Figure:
     """Steps to ``threshold`` per condition: bars are medians, error bars the 25-75 percentiles."""
     data = per_run.assign(
-        panel=per_run["stage"].astype(str) + " \u2192 " + per_run["target"].astype(str)
+        panel=per_run["stage"].astype(str) + " \u2192 " + per_run["target"].astype(str),
+        condition=model_names(per_run),
     )
     grid = sns.catplot(
         data=data,
@@ -109,6 +113,7 @@ def sample_complexity_ratios(
     data = summary[summary["condition"] != "scratch"].assign(
         panel=summary["stage"].astype(str) + " \u2192 " + summary["target"].astype(str),
         source=summary["backbone"].astype(str),
+        condition=model_names(summary),
     )[["panel", "condition", "source", "ratio_to_scratch"]]
     if paper is not None and not paper.empty:
         data = pd.concat(

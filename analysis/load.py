@@ -5,16 +5,28 @@ identity columns come from ``config.json``: ``backbone``, ``seed`` and the ``tag
 (``experiment``, ``stage``, ``condition``, ``target``, ``size``); ``backbone`` and ``preset`` give
 the model label (:func:`model_label`). Runs without ``done.json`` are
 left out unless asked for; unreadable files are skipped with a note, never a crash.
+
+Runs are seeds of one *group* only when everything but the seed matches: the group key
+(:func:`group_key`) is every :class:`morph.config.TrainConfig` field of ``config.json`` except
+``seed``, with the ``seed`` tag left out of ``tags`` and ``init_from`` replaced by the group of the
+run whose checkpoint it names. Where one (experiment, stage, condition, backbone) cell holds
+several groups, each group's ``variant`` names the fields in which they differ; every statistic
+over seeds is taken per group. A group with the same seed in two runs keeps the first by path.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+import hashlib
+import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
+from typing import Any
 
 import pandas as pd
 
+from morph.config import TrainConfig
 from morph.run_dir import (
     CONFIG_FILE,
     DONE_FILE,
@@ -32,6 +44,7 @@ RUN_COLUMNS: tuple[str, ...] = (
     "experiment",
     "stage",
     "condition",
+    "variant",
     "backbone",
     "preset",
     "seed",
@@ -39,10 +52,23 @@ RUN_COLUMNS: tuple[str, ...] = (
     "size",
     "total_steps",
     "init_from",
+    "group",
     "finished",
 )
 """Columns of :attr:`RunTable.runs`: ``run`` is the run directory relative to the root;
-``backbone`` is the model label of :func:`model_label`."""
+``backbone`` is the model label of :func:`model_label`; ``group`` the id of the run's seed group
+(:func:`group_id`); ``variant`` what sets its group apart from the other groups of its cell
+(:data:`VARIANT_CELL`), empty when the cell has one group."""
+
+SEED_FIELDS: tuple[str, ...] = ("seed",)
+""":class:`morph.config.TrainConfig` fields that vary between the seeds of one group."""
+
+SEED_TAGS: tuple[str, ...] = ("seed",)
+"""Tags that vary between the seeds of one group (a sweep tags every run with its seed)."""
+
+VARIANT_CELL: tuple[str, ...] = ("experiment", "stage", "condition", "backbone")
+"""Columns of the cell whose groups are told apart by ``variant``: every table and figure keeps
+these columns, so ``variant`` is the one more column that keeps two groups apart."""
 
 DEFAULT_PRESET: str = "default"
 """The preset whose runs are labelled by the bare backbone name."""
@@ -75,6 +101,8 @@ class RunTable:
         notes: what was skipped and why.
         gaps: per run whose ``metrics.csv`` lacks rows it logged (its curve has a hole), the
             spans ``(step_a, step_b)`` without rows (:func:`morph.run_dir.curve_gaps`).
+        duplicates: per run kept for a seed that another run of its group also has, the runs
+            left out for it.
     """
 
     root: Path
@@ -83,6 +111,7 @@ class RunTable:
     evals: pd.DataFrame
     notes: tuple[str, ...]
     gaps: Mapping[str, list[tuple[int, int]]] = field(default_factory=dict)
+    duplicates: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
 
     def with_runs(
         self, frame: pd.DataFrame, columns: tuple[str, ...] = RUN_COLUMNS
@@ -108,6 +137,152 @@ def relative_to(path: object, base: Path) -> object:
         return path
 
 
+def _plain(value: object) -> Any:
+    """``value`` as JSON would read it back (tuples become lists)."""
+    return json.loads(json.dumps(value, sort_keys=True, default=str))
+
+
+_TRAIN_DEFAULTS: dict[str, Any] = _plain(TrainConfig().to_json())
+"""What a ``config.json`` without a field (written before the field existed) ran with."""
+
+
+def group_key(config: Mapping[str, Any], init_group: str | None = None) -> dict[str, Any]:
+    """What must match for two runs to be seeds of one group.
+
+    Every :class:`morph.config.TrainConfig` field of ``config`` (its default where the file
+    lacks it or holds null) except :data:`SEED_FIELDS`, with :data:`SEED_TAGS` left out of ``tags``. A fine-tune
+    names its own seed's checkpoint in ``init_from``, so ``init_from`` is replaced by
+    ``init_group``, the group of the run that wrote that checkpoint, when it is known.
+    """
+    key: dict[str, Any] = {}
+    for f in dataclasses.fields(TrainConfig):
+        if f.name in SEED_FIELDS:
+            continue
+        value = config.get(f.name)
+        value = _TRAIN_DEFAULTS[f.name] if value is None else _plain(value)
+        if f.name == "tags":
+            tags = value if isinstance(value, dict) else {}
+            value = {k: str(v) for k, v in tags.items() if k not in SEED_TAGS}
+        elif f.name == "init_from" and value and init_group is not None:
+            value = {"group": init_group}
+        key[f.name] = value
+    return key
+
+
+def group_id(key: Mapping[str, Any]) -> str:
+    """Eight hex digits of the SHA-256 of ``key`` (JSON, sorted keys)."""
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:8]
+
+
+class _Groups:
+    """The group of every run under a root, ``init_from`` followed through the root's runs."""
+
+    def __init__(self, root: Path, configs: Mapping[str, Mapping[str, Any]]) -> None:
+        self.root = root
+        self.configs = configs
+        self.keys: dict[str, dict[str, Any]] = {}
+        self._resolved = {self._resolve(root / run): run for run in configs}
+
+    @staticmethod
+    def _resolve(path: Path) -> str:
+        try:
+            return str(path.resolve())
+        except OSError:
+            return str(path)
+
+    def source_run(self, init_from: object) -> str | None:
+        """The run under the root whose directory holds checkpoint ``init_from``, if any."""
+        if not isinstance(init_from, str) or not init_from:
+            return None
+        parent = Path(init_from).parent
+        found = self._resolved.get(self._resolve(parent))
+        if found is not None:
+            return found
+        tail = PurePosixPath(parent.as_posix())
+        for run in self.configs:  # a relative path written from another working directory
+            if run != "." and (tail.as_posix() == run or tail.as_posix().endswith("/" + run)):
+                return run
+        return None
+
+    def key(self, run: str, _seen: tuple[str, ...] = ()) -> dict[str, Any]:
+        if run not in self.keys:
+            config = self.configs[run]
+            source = self.source_run(config.get("init_from"))
+            init_group = None
+            if source is not None and source not in (*_seen, run):
+                init_group = group_id(self.key(source, (*_seen, run)))
+            elif config.get("init_from"):
+                # not a run of this root: the path, relative to the root where it lies under it
+                config = {**config, "init_from": relative_to(config.get("init_from"), self.root)}
+            self.keys[run] = group_key(config, init_group)
+        return self.keys[run]
+
+
+def _flatten(key: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in key.items():
+        if isinstance(v, dict) and v:
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, list):
+        return ",".join(_show(v) for v in value) or "[]"
+    if value is None:
+        return "none"
+    return str(value)
+
+
+def variants(keys: Mapping[str, Mapping[str, Any]]) -> dict[str, str]:
+    """Per group id of one cell, the fields in which the cell's groups differ, ``a=1, b=x``.
+
+    Empty for a cell of one group. Groups whose shown values would read the same get their id.
+    """
+    if len(keys) < 2:
+        return {g: "" for g in keys}
+    flat = {g: _flatten(k) for g, k in keys.items()}
+    names = sorted(set().union(*flat.values()))
+    differ = [
+        n for n in names if len({json.dumps(f.get(n), sort_keys=True) for f in flat.values()}) > 1
+    ]
+    out = {g: ", ".join(f"{n}={_show(f.get(n))}" for n in differ) for g, f in flat.items()}
+    if len(set(out.values())) < len(out):
+        out = {g: f"{v}, group {g}" if v else f"group {g}" for g, v in out.items()}
+    return out
+
+
+def _one_per_seed(
+    rows: Sequence[dict[str, Any]], notes: list[str]
+) -> tuple[list[dict[str, Any]], dict[str, tuple[str, ...]]]:
+    """Keep the first run (in path order) of each (group, seed); note the others."""
+    kept: list[dict[str, Any]] = []
+    first: dict[tuple[str, int], dict[str, Any]] = {}
+    dropped: dict[str, list[str]] = {}
+    for row in rows:
+        seen = first.get((row["group"], row["seed"]))
+        if seen is None:
+            first[(row["group"], row["seed"])] = row
+            kept.append(row)
+        else:
+            dropped.setdefault(seen["run"], []).append(row["run"])
+    for row in kept:
+        others = dropped.get(row["run"])
+        if not others:
+            continue
+        cell = " / ".join(str(row[c]) for c in VARIANT_CELL)
+        variant = f" [{row['variant']}]" if row["variant"] else ""
+        notes.append(
+            f"seed group {row['group']} ({cell}{variant}): seed {row['seed']} appears in "
+            f"{1 + len(others)} runs that match in everything else "
+            f"({', '.join([row['run'], *others])}); kept {row['run']} (the first by path), "
+            f"left out {', '.join(others)}"
+        )
+    return kept, {k: tuple(v) for k, v in dropped.items()}
+
+
 def load_runs(
     root: str | Path,
     *,
@@ -128,31 +303,33 @@ def load_runs(
     if not root.is_dir():
         raise FileNotFoundError(f"runs directory {root} does not exist")
     notes: list[str] = []
-    rows: list[dict[str, object]] = []
-    metric_frames: list[pd.DataFrame] = []
-    eval_frames: list[pd.DataFrame] = []
-    unfinished = 0
-    filtered = 0
-    gaps: dict[str, list[tuple[int, int]]] = {}
+    configs: dict[str, dict[str, Any]] = {}
     for config_path in sorted(root.rglob(CONFIG_FILE)):
-        run_dir = config_path.parent
-        run = run_dir.relative_to(root).as_posix() or "."
+        run = config_path.parent.relative_to(root).as_posix() or "."
         try:
             config = read_json(config_path)
         except ValueError as err:
             notes.append(f"skipped {run}: {err}")
             continue
+        configs[run] = config
+    groups = _Groups(root, configs)
+    rows: list[dict[str, Any]] = []
+    unfinished = 0
+    filtered = 0
+    for run, config in configs.items():
+        run_dir = root / run
         tags = config.get("tags") or {}
         if not isinstance(tags, dict):
             tags = {}
         finished = (run_dir / DONE_FILE).exists()
         init_from = relative_to(config.get("init_from"), root)
-        row: dict[str, object] = {
+        row: dict[str, Any] = {
             "run": run,
             "run_dir": str(run_dir),
             "experiment": _tag(tags, "experiment", UNTAGGED),
             "stage": _tag(tags, "stage", "train"),
             "condition": _tag(tags, "condition", "pretrained" if init_from else "scratch"),
+            "variant": "",
             "backbone": model_label(
                 config.get("backbone", tags.get("backbone", "?")), config.get("preset")
             ),
@@ -162,6 +339,7 @@ def load_runs(
             "size": _tag(tags, "size", None),
             "total_steps": config.get("total_steps"),
             "init_from": init_from,
+            "group": group_id(groups.key(run)),
             "finished": finished,
         }
         if where and any(str(tags.get(k, row.get(k))) != str(v) for k, v in where.items()):
@@ -171,9 +349,29 @@ def load_runs(
             unfinished += 1
             continue
         rows.append(row)
+    cells: dict[tuple[object, ...], dict[str, dict[str, Any]]] = {}
+    for row in rows:
+        cells.setdefault(tuple(row[c] for c in VARIANT_CELL), {})[row["group"]] = groups.key(
+            row["run"]
+        )
+    shown = {g: v for keys in cells.values() for g, v in variants(keys).items()}
+    for row in rows:
+        row["variant"] = shown[row["group"]]
+    for cell, keys in cells.items():
+        if len(keys) > 1:
+            notes.append(
+                f"{' / '.join(map(str, cell))}: {len(keys)} groups of runs differ in more than "
+                f"the seed and are kept apart ({'; '.join(sorted(v for g, v in shown.items() if g in keys))})"
+            )
+    rows, duplicates = _one_per_seed(rows, notes)
+    metric_frames: list[pd.DataFrame] = []
+    eval_frames: list[pd.DataFrame] = []
+    gaps: dict[str, list[tuple[int, int]]] = {}
+    for row in rows:
+        run, run_dir = row["run"], root / row["run"]
         frames = _read_csv(run_dir / METRICS_FILE, run, METRIC_COLUMNS, notes)
         metric_frames += frames
-        run_gaps = _gaps(config, run_dir, frames)
+        run_gaps = _gaps(configs[run], run_dir, frames)
         if run_gaps:
             gaps[run] = run_gaps
             spans = ", ".join(f"{a}-{b}" for a, b in run_gaps)
@@ -198,7 +396,7 @@ def load_runs(
         notes.append(
             f"runs of several sizes are mixed ({', '.join(sizes)}); filter with --where size=NAME"
         )
-    return RunTable(root, runs, metrics, evals, tuple(notes), gaps)
+    return RunTable(root, runs, metrics, evals, tuple(notes), gaps, duplicates)
 
 
 def _gaps(

@@ -2,7 +2,8 @@
 
 Writes under ``DIR``:
 
-* ``runs.{csv,md}``: the runs read (experiment, stage, condition, backbone, seed, ...);
+* ``runs.{csv,md}``: the runs read (experiment, stage, condition, backbone, seed, group, ...);
+* ``seed_groups.{csv,md}``: the groups of runs pooled as seeds (:mod:`analysis.load`);
 * ``final_success.{csv,md}``: final success (``eval.csv``) over seeds per cell, in percent;
 * ``transfer_curves.csv`` and ``transfer_curves_<experiment>.{png,pdf}``: success on the target
   versus env steps, median and 25-75 percentiles over seeds, per condition;
@@ -189,6 +190,11 @@ def build_report(
     rep.notes += table.notes
     runs = table.runs.drop(columns=["run_dir"])
     rep.table(runs, "runs", "Runs")
+    rep.table(
+        tables.seed_groups(table.runs),
+        "seed_groups",
+        "Seed groups: runs pooled as seeds (everything in config.json but the seed matches)",
+    )
 
     final = stats.final_success(table)
     if final.empty:

@@ -23,9 +23,12 @@ SCRATCH: str = "scratch"
 """The ``condition`` tag of the from-scratch baseline that ratios are taken against."""
 
 PANEL: tuple[str, ...] = ("experiment", "stage", "backbone", "target")
-"""Columns identifying one transfer panel; ``condition`` and ``seed`` vary inside it."""
+"""Columns identifying one transfer panel; ``condition``, ``variant`` and ``seed`` vary inside it."""
 
-CURVE_COLUMNS: tuple[str, ...] = (*PANEL, "condition", "seed", "run", "step", "value")
+GROUP: tuple[str, ...] = (*PANEL, "condition", "variant")
+"""Columns identifying one group of seeds in a panel (:mod:`analysis.load`)."""
+
+CURVE_COLUMNS: tuple[str, ...] = (*GROUP, "seed", "run", "step", "value")
 """Columns of :func:`target_curves` and :func:`align_curves`."""
 
 
@@ -35,7 +38,7 @@ def target_curves(table: RunTable, metric: str = SUCCESS_METRIC) -> pd.DataFrame
     if runs.empty or table.metrics.empty:
         return pd.DataFrame(columns=list(CURVE_COLUMNS))
     m = table.metrics[table.metrics["metric"] == metric]
-    m = m.merge(runs[["run", *PANEL, "condition", "seed"]], on="run", how="inner")
+    m = m.merge(runs[["run", *GROUP, "seed"]], on="run", how="inner")
     m = m[m["morphology"].astype(str) == m["target"].astype(str)]
     out = m[list(CURVE_COLUMNS[:-2])].copy()
     out["step"] = m["step"].astype(np.int64)
@@ -70,8 +73,8 @@ def align_curves(curves: pd.DataFrame, group: Sequence[str] = PANEL) -> pd.DataF
 
 
 def quantile_curves(aligned: pd.DataFrame) -> pd.DataFrame:
-    """Median and 25/75 percentiles over seeds per panel, condition and step."""
-    cols = [*PANEL, "condition", "step"]
+    """Median and 25/75 percentiles over seeds per group (panel, condition, variant) and step."""
+    cols = [*GROUP, "step"]
     if aligned.empty:
         return pd.DataFrame(columns=[*cols, "n", "median", "q25", "q75"])
     g = aligned.groupby(cols, dropna=False)["value"]
@@ -111,9 +114,10 @@ def sample_complexity(
     """Steps to ``threshold`` per run; runs that never got there count as their total steps.
 
     Returns:
-        Columns ``PANEL + condition, seed, run, steps, reached``.
+        Columns ``GROUP + seed, run, steps, reached, budget`` (``budget``: what a run that
+        never got there counts as, its total steps).
     """
-    cols = [*PANEL, "condition", "seed", "run", "steps", "reached"]
+    cols = [*GROUP, "seed", "run", "steps", "reached", "budget"]
     if curves.empty:
         return pd.DataFrame(columns=cols)
     total = table.runs.set_index("run")["total_steps"]
@@ -127,10 +131,11 @@ def sample_complexity(
         first = r.iloc[0]
         rows.append(
             {
-                **{c: first[c] for c in (*PANEL, "condition", "seed")},
+                **{c: first[c] for c in (*GROUP, "seed")},
                 "run": run,
                 "steps": steps,
                 "reached": reached,
+                "budget": float(censor),
             }
         )
     return pd.DataFrame(rows, columns=cols)
@@ -144,19 +149,20 @@ def iqr_summary(values: Sequence[float]) -> tuple[float, float, float]:
 
 
 def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
-    """Median and IQR of steps-to-threshold per panel and condition, and the ratio to scratch.
+    """Median and IQR of steps-to-threshold per group of seeds, and the ratio to scratch.
 
-    ``ratio_to_scratch`` is the condition's median over the ``scratch`` median of the same panel;
+    ``ratio_to_scratch`` is the group's median over the ``scratch`` median of the same panel (the
+    scratch group of the same ``variant``, or the panel's one scratch group);
     ``improvement_pct = 100 * (1 - ratio)`` (the paper's "about 35 %") and
     ``reduction_factor = 1 / ratio`` (its "nearly a factor of 10"). A median is exact only when
     more than half of the runs reached the threshold (censored runs are the longest); otherwise
     ``median_censored`` is true, the median is a lower bound, and the ratios involving it are NaN.
     """
     cols = [
-        *PANEL,
-        "condition",
+        *GROUP,
         "n",
         "n_reached",
+        "budget",
         "median",
         "q25",
         "q75",
@@ -168,13 +174,14 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
     if per_run.empty:
         return pd.DataFrame(columns=cols)
     rows = []
-    for key, g in per_run.groupby([*PANEL, "condition"], dropna=False, sort=True):
+    for key, g in per_run.groupby(list(GROUP), dropna=False, sort=True):
         med, q25, q75 = iqr_summary(g["steps"])
         rows.append(
             {
-                **dict(zip([*PANEL, "condition"], key, strict=True)),
+                **dict(zip(GROUP, key, strict=True)),
                 "n": len(g),
                 "n_reached": int(g["reached"].sum()),
+                "budget": float(g["budget"].max()),
                 "median": med,
                 "q25": q25,
                 "q75": q75,
@@ -183,21 +190,37 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
         )
     out = pd.DataFrame(rows)
     exact = out["median"].where(~out["median_censored"].astype(bool))
-    scratch = exact[out["condition"] == SCRATCH]
-    scratch.index = pd.MultiIndex.from_frame(out.loc[scratch.index, list(PANEL)])
-    base = [scratch.get(tuple(r[c] for c in PANEL), np.nan) for _, r in out.iterrows()]
+    base = [_scratch_median(out, exact, r) for _, r in out.iterrows()]
     out["ratio_to_scratch"] = exact / np.asarray(base, dtype=float)
     out["improvement_pct"] = 100.0 * (1.0 - out["ratio_to_scratch"])
     out["reduction_factor"] = 1.0 / out["ratio_to_scratch"]
     return out[cols]
 
 
-FINAL_KEYS: tuple[str, ...] = ("experiment", "stage", "backbone", "condition", "morphology")
+def _scratch_median(summary: pd.DataFrame, exact: pd.Series, row: pd.Series) -> float:
+    """The exact median of ``row``'s scratch group: same panel and variant, else the panel's
+    only scratch group; NaN when there is none (or several to choose from)."""
+    same_panel = np.logical_and.reduce([summary[c] == row[c] for c in PANEL])
+    scratch = summary[same_panel & (summary["condition"] == SCRATCH)]
+    pick = scratch[scratch["variant"] == row["variant"]]
+    if pick.empty and len(scratch) == 1:
+        pick = scratch
+    return float(exact[pick.index[0]]) if len(pick) == 1 else float("nan")
+
+
+FINAL_KEYS: tuple[str, ...] = (
+    "experiment",
+    "stage",
+    "backbone",
+    "condition",
+    "variant",
+    "morphology",
+)
 """Columns identifying one cell of the final-success tables."""
 
 
 def final_success(table: RunTable) -> pd.DataFrame:
-    """Final success (``eval.csv``) over seeds, in percent, per experiment/stage/backbone/condition/morphology."""
+    """Final success (``eval.csv``) over seeds, in percent, per group of seeds and morphology."""
     cols = [*FINAL_KEYS, "n", "mean_pct", "median_pct", "q25_pct", "q75_pct"]
     if table.evals.empty or table.runs.empty:
         return pd.DataFrame(columns=cols)
@@ -217,8 +240,12 @@ def final_success(table: RunTable) -> pd.DataFrame:
 
 
 def success_pivot(final: pd.DataFrame, value: str = "mean_pct") -> pd.DataFrame:
-    """Conditions x morphologies of one (experiment, stage, backbone) slice of :func:`final_success`."""
+    """Models x morphologies of one (experiment, stage, backbone) slice of :func:`final_success`.
+
+    A model is its condition, with its variant in brackets where its cell has several groups.
+    """
     order = list(dict.fromkeys(final["morphology"]))
+    final = final.assign(condition=model_names(final))
     pivot = final.pivot_table(
         index="condition", columns="morphology", values=value, aggfunc="first"
     )
@@ -235,3 +262,12 @@ def _natural(labels: Sequence[str]) -> list[str]:
         return (1, 0, label)
 
     return sorted(labels, key=key)
+
+
+def model_names(frame: pd.DataFrame) -> pd.Series:
+    """``condition``, or ``condition [variant]`` where the row has a variant."""
+    condition = frame["condition"].astype(str)
+    if "variant" not in frame.columns:
+        return condition
+    variant = frame["variant"].fillna("").astype(str)
+    return condition.where(variant == "", condition + " [" + variant + "]")

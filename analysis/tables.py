@@ -67,6 +67,7 @@ COMPARISON_COLUMNS: tuple[str, ...] = (
     "metric",
     "paper",
     "backbone",
+    "variant",
     "ours",
     "ours_q25",
     "ours_q75",
@@ -125,6 +126,7 @@ def paper_comparison(
             ours = [
                 {
                     "backbone": r["backbone"],
+                    "variant": r.get("variant", ""),
                     "ours": r["mean_pct"],
                     "ours_q25": r["q25_pct"],
                     "ours_q75": r["q75_pct"],
@@ -142,6 +144,7 @@ def paper_comparison(
             ours = [
                 {
                     "backbone": r["backbone"],
+                    "variant": r.get("variant", ""),
                     "ours": r[SC_METRICS[p["metric"]]],
                     "ours_q25": np.nan,
                     "ours_q75": np.nan,
@@ -151,10 +154,54 @@ def paper_comparison(
             ]
         if not ours:
             ours = [
-                {"backbone": "", "ours": np.nan, "ours_q25": np.nan, "ours_q75": np.nan, "n": 0}
+                {
+                    "backbone": "",
+                    "variant": "",
+                    "ours": np.nan,
+                    "ours_q25": np.nan,
+                    "ours_q75": np.nan,
+                    "n": 0,
+                }
             ]
         rows += [{**base, **o} for o in ours]
     return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
+
+
+GROUP_COLUMNS: tuple[str, ...] = (
+    "group",
+    "experiment",
+    "stage",
+    "condition",
+    "variant",
+    "backbone",
+    "target",
+    "total_steps",
+    "n",
+    "seeds",
+)
+"""Columns of :func:`seed_groups`."""
+
+
+def seed_groups(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per group of seeds of :attr:`analysis.load.RunTable.runs`: its cell, its variant,
+    how many seeds it pools and which."""
+    if runs.empty:
+        return pd.DataFrame(columns=list(GROUP_COLUMNS))
+    rows = []
+    for group, g in runs.groupby("group", sort=False):
+        first = g.iloc[0]
+        rows.append(
+            {
+                **{c: first[c] for c in GROUP_COLUMNS[1:-2]},
+                "group": group,
+                "n": len(g),
+                "seeds": ", ".join(str(s) for s in sorted(g["seed"])),
+            }
+        )
+    out = pd.DataFrame(rows, columns=list(GROUP_COLUMNS))
+    return out.sort_values(["experiment", "stage", "backbone", "condition", "variant"]).reset_index(
+        drop=True
+    )
 
 
 def to_markdown(frame: pd.DataFrame, title: str, footer: str, floatfmt: str = ".1f") -> str:

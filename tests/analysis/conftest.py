@@ -33,10 +33,16 @@ def _make_run(
     finished: bool = True,
     init_from: str | None = None,
     preset: str | None = None,
+    suffix: str = "",
+    config: Mapping[str, object] | None = None,
 ) -> Path:
-    """One run directory: ``curve`` is (step, success_rate) on ``target``; ``evals`` the eval.csv."""
+    """One run directory: ``curve`` is (step, success_rate) on ``target``; ``evals`` the eval.csv.
+
+    ``suffix`` ends the directory name (as a sweep's hash does), ``config`` adds or replaces
+    ``config.json`` keys.
+    """
     model = f"{backbone}-{preset}" if preset else backbone
-    run_dir = root / experiment / stage / f"{model}-{condition}-s{seed}"
+    run_dir = root / experiment / stage / f"{model}-{condition}-s{seed}{suffix}"
     run_dir.mkdir(parents=True)
     tags = {
         "experiment": experiment,
@@ -59,6 +65,7 @@ def _make_run(
             "init_from": init_from,
             "envs": ["env1"],
             "eval_envs": list(evals or [target]),
+            **(config or {}),
         },
     )
     writer = MetricsWriter(run_dir / METRICS_FILE)

@@ -210,21 +210,21 @@ def test_score_matrices_use_shared_tasks_and_seeds(tmp_path: Path, make_run) -> 
                 evals=evals,
             )
     s = aggregate.score_matrices(load_runs(tmp_path))
-    assert s.tasks == (("d", "train", "dr", "env1"), ("d", "train", "dr", "env2"))
+    assert s.tasks == (("d", "train", "dr", "", "env1"), ("d", "train", "dr", "", "env2"))
     assert s.scores["gru"].shape == (3, 2)
     assert np.allclose(s.scores["mlp"][:, 0], [0.0, 0.1, 0.2])
     assert any("not shared" in n for n in s.notes)
 
 
 def test_presets_are_different_models(tmp_path: Path, make_run) -> None:
-    for preset in ("paper", "default", None):
+    for seed, preset in enumerate(("paper", "default", None)):  # None: as "default"
         make_run(
             tmp_path,
             experiment="a",
             stage="pretrain",
             condition="train-4",
             backbone="gru",
-            seed=0,
+            seed=seed,
             preset=preset,
             evals={"env4": 0.5 if preset == "paper" else 0.1},
         )

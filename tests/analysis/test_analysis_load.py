@@ -1,0 +1,110 @@
+"""Seed groups: runs are pooled as seeds only when everything in config.json but the seed matches."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from analysis import stats
+from analysis.load import load_runs
+from analysis.report import main
+
+
+def _evals_run(make_run, root: Path, seed: int, value: float, **kwargs) -> Path:
+    return make_run(
+        root,
+        experiment="d",
+        stage="train",
+        condition="dr",
+        backbone="gru",
+        seed=seed,
+        evals={"env1": value},
+        **kwargs,
+    )
+
+
+def test_runs_that_differ_in_more_than_the_seed_are_not_pooled(tmp_path: Path, make_run) -> None:
+    _evals_run(make_run, tmp_path, 0, 0.2, total_steps=1000, suffix="-a")
+    _evals_run(make_run, tmp_path, 1, 0.4, total_steps=1000, suffix="-b")
+    _evals_run(make_run, tmp_path, 0, 0.9, total_steps=2000, suffix="-c")  # seed 0 again, longer
+    table = load_runs(tmp_path)
+    assert table.runs["group"].nunique() == 2
+    final = stats.final_success(table).set_index("variant")
+    assert final.loc["total_steps=1000", "n"] == 2
+    assert final.loc["total_steps=1000", "mean_pct"] == pytest.approx(30.0)
+    assert final.loc["total_steps=2000", "n"] == 1
+    assert final.loc["total_steps=2000", "mean_pct"] == pytest.approx(90.0)
+    assert any("2 groups of runs differ in more than the seed" in n for n in table.notes)
+
+
+def test_overrides_and_tags_enter_the_group_but_the_seed_tag_does_not(
+    tmp_path: Path, make_run
+) -> None:
+    _evals_run(make_run, tmp_path, 0, 0.2)
+    _evals_run(make_run, tmp_path, 1, 0.4)  # tags differ only in "seed": same group
+    _evals_run(
+        make_run, tmp_path, 2, 0.6, suffix="-lr", config={"sac_overrides": ["sac.actor_lr=0.001"]}
+    )
+    table = load_runs(tmp_path)
+    by_seed = table.runs.set_index("seed")
+    assert by_seed.loc[0, "group"] == by_seed.loc[1, "group"] != by_seed.loc[2, "group"]
+    assert by_seed.loc[2, "variant"] == "sac_overrides=sac.actor_lr=0.001"
+    assert by_seed.loc[0, "variant"] == "sac_overrides=[]"
+    out = tmp_path / "report"
+    assert main([str(tmp_path), "--out", str(out), "--reps", "5"]) == 0
+    seed_groups = pd.read_csv(out / "seed_groups.csv").set_index("variant")
+    assert seed_groups.loc["sac_overrides=[]", "seeds"] == "0, 1"
+    assert seed_groups.loc["sac_overrides=sac.actor_lr=0.001", "n"] == 1
+
+
+def test_fine_tunes_from_their_own_seeds_pretrained_agent_are_one_group(
+    tmp_path: Path, make_run
+) -> None:
+    def pretrain(seed: int, total_steps: int) -> str:
+        run = make_run(
+            tmp_path,
+            experiment="a",
+            stage="pretrain",
+            condition="train-4",
+            backbone="gru",
+            seed=seed,
+            total_steps=total_steps,
+        )
+        return str((run / "checkpoint.pt").resolve())
+
+    # seeds 0 and 1 pretrained alike; seed 2 pretrained for longer (another group)
+    ckpts = {0: pretrain(0, 1000), 1: pretrain(1, 1000), 2: pretrain(2, 5000)}
+    for seed, ckpt in ckpts.items():
+        make_run(
+            tmp_path,
+            experiment="a",
+            stage="finetune",
+            condition="pretrained-4",
+            backbone="gru",
+            seed=seed,
+            init_from=ckpt,
+            evals={"env4": 0.5},
+        )
+    runs = load_runs(tmp_path).runs
+    ft = runs[runs["stage"] == "finetune"].set_index("seed")
+    assert ft.loc[0, "group"] == ft.loc[1, "group"] != ft.loc[2, "group"]
+    assert ft.loc[0, "variant"].startswith("init_from.group=")
+    assert ft.loc[0, "variant"] != ft.loc[2, "variant"]
+
+
+def test_a_seed_twice_in_one_group_is_flagged_and_counted_once(tmp_path: Path, make_run) -> None:
+    _evals_run(make_run, tmp_path, 0, 0.2, suffix="-aaaa")
+    _evals_run(make_run, tmp_path, 0, 0.8, suffix="-bbbb")  # the same configuration and seed
+    _evals_run(make_run, tmp_path, 1, 0.4, suffix="-cccc")
+    table = load_runs(tmp_path)
+    assert sorted(table.runs["run"]) == ["d/train/gru-dr-s0-aaaa", "d/train/gru-dr-s1-cccc"]
+    assert table.duplicates == {"d/train/gru-dr-s0-aaaa": ("d/train/gru-dr-s0-bbbb",)}
+    final = stats.final_success(table).iloc[0]
+    assert final["n"] == 2 and final["mean_pct"] == pytest.approx(30.0)
+    out = tmp_path / "report"
+    assert main([str(tmp_path), "--out", str(out), "--reps", "5"]) == 0
+    report = (out / "report.md").read_text()
+    assert "seed 0 appears in 2 runs" in report
+    assert "kept d/train/gru-dr-s0-aaaa (the first by path), left out d/train/gru-dr-s0-bbbb" in report
