@@ -107,4 +107,6 @@ def test_a_seed_twice_in_one_group_is_flagged_and_counted_once(tmp_path: Path, m
     assert main([str(tmp_path), "--out", str(out), "--reps", "5"]) == 0
     report = (out / "report.md").read_text()
     assert "seed 0 appears in 2 runs" in report
-    assert "kept d/train/gru-dr-s0-aaaa (the first by path), left out d/train/gru-dr-s0-bbbb" in report
+    assert (
+        "kept d/train/gru-dr-s0-aaaa (the first by path), left out d/train/gru-dr-s0-bbbb" in report
+    )
