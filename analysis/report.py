@@ -11,7 +11,8 @@ Writes under ``DIR``:
   ``sample_complexity_<experiment>.{png,pdf}`` and ``sample_complexity_ratio_<experiment>.*``;
 * ``success_heatmap_<experiment>_<stage>.*`` and ``mean_success_<experiment>_<stage>.*``: the
   models x environments table (the paper's Table II), ours per backbone beside the paper's;
-* ``paper_comparison.{csv,md}``: every number of ``baselines/paper_results.csv`` beside ours;
+* ``paper_comparison.{csv,md}``: every number of ``baselines/paper_results.csv`` that we ran,
+  beside ours, and one line naming those not run;
 * ``backbones_aggregates.{csv,md,png,pdf}``, ``backbones_by_experiment.{csv,md}``,
   ``backbones_improvement_probability.*``, ``backbones_performance_profile.*``: rliable;
 * ``report.md`` (everything, with notes on what was skipped) and ``PROVENANCE.md``.
@@ -111,10 +112,12 @@ class _Report:
         self.sections: list[str] = []
         self.notes: list[str] = []
 
-    def table(self, frame: pd.DataFrame, stem: str, title: str, floatfmt: str = ".1f") -> None:
+    def table(
+        self, frame: pd.DataFrame, stem: str, title: str, floatfmt: str = ".1f", note: str = ""
+    ) -> None:
         stem = _safe_stem(stem)
-        self.files += tables.write_table(frame, self.out, stem, title, self.footer, floatfmt)
-        self.sections.append(tables.to_markdown(frame, title, self.footer, floatfmt))
+        self.files += tables.write_table(frame, self.out, stem, title, self.footer, floatfmt, note)
+        self.sections.append(tables.to_markdown(frame, title, self.footer, floatfmt, note))
 
     def figure(self, fig: object, stem: str, caption: str) -> None:
         from analysis import figures
@@ -310,13 +313,10 @@ def build_report(
 
     # Ours beside the paper.
     if not paper.empty:
-        comparison = tables.paper_comparison(paper, final, summary)
-        missing = int(comparison["ours"].isna().sum())
+        comparison, missing = tables.not_run(tables.paper_comparison(paper, final, summary))
         if missing:
-            rep.notes.append(
-                f"paper comparison: {missing} of the paper's numbers have no matching run (experiment not run)"
-            )
-        rep.table(comparison, "paper_comparison", "Ours beside the paper")
+            rep.notes.append(f"paper comparison: {missing}")
+        rep.table(comparison, "paper_comparison", "Ours beside the paper", note=missing)
 
     _backbone_section(table, rep, reps, seed)
 

@@ -95,7 +95,8 @@ def canonical_env(name: object) -> object:
 def paper_comparison(
     paper: pd.DataFrame, final: pd.DataFrame, sample: pd.DataFrame
 ) -> pd.DataFrame:
-    """Each paper number beside ours, one row per backbone that ran it (ours empty if none did).
+    """Each paper number beside ours, one row per group of seeds that ran it (``n`` 0 and ours
+    empty if none did; :func:`not_run` leaves those out).
 
     Args:
         paper: :func:`load_paper_results`.
@@ -204,19 +205,51 @@ def seed_groups(runs: pd.DataFrame) -> pd.DataFrame:
     )
 
 
-def to_markdown(frame: pd.DataFrame, title: str, footer: str, floatfmt: str = ".1f") -> str:
-    """A Markdown section: a heading, the table (``pandas.to_markdown``), the footer line."""
+def not_run(comparison: pd.DataFrame) -> tuple[pd.DataFrame, str]:
+    """The rows of :func:`paper_comparison` that have ours, and one line naming what was not run.
+
+    A paper number with no matching run (``n`` 0) is left out of the table; the line lists the
+    experiments none of whose numbers ran (``c_sample_complexity (all 3 numbers)``), then the
+    (experiment, stage, condition) cells of the others (``... / train-4 (2 numbers)``). Empty
+    when every number has ours.
+    """
+    ran = comparison["n"].fillna(0).astype(int) > 0
+    missing = comparison[~ran]
+    parts = []
+    for exp, g in missing.groupby("experiment", sort=True):
+        if not ran[comparison["experiment"] == exp].any():
+            parts.append(f"{exp} (all {len(g)} numbers)")
+            continue
+        for (stage, condition), c in g.groupby(["stage", "condition"], sort=True):
+            count = f"{len(c)} number{'s' if len(c) > 1 else ''}"
+            parts.append(f"{exp} / {stage} / {condition} ({count})")
+    line = "Not run (the paper's numbers without a matching run): " + "; ".join(parts) + "."
+    return comparison[ran].reset_index(drop=True), line if parts else ""
+
+
+def to_markdown(
+    frame: pd.DataFrame, title: str, footer: str, floatfmt: str = ".1f", note: str = ""
+) -> str:
+    """A Markdown section: a heading, the table (``pandas.to_markdown``), ``note``, the footer."""
     body = frame.to_markdown(index=False, floatfmt=floatfmt) if not frame.empty else "_(no rows)_"
+    if note:
+        body += f"\n\n{note}"
     return f"## {title}\n\n{body}\n\n_{footer}_\n"
 
 
 def write_table(
-    frame: pd.DataFrame, out_dir: Path, stem: str, title: str, footer: str, floatfmt: str = ".1f"
+    frame: pd.DataFrame,
+    out_dir: Path,
+    stem: str,
+    title: str,
+    footer: str,
+    floatfmt: str = ".1f",
+    note: str = "",
 ) -> list[Path]:
-    """Write ``stem.csv`` and ``stem.md`` (with the footer line) under ``out_dir``."""
+    """Write ``stem.csv`` and ``stem.md`` (with ``note`` and the footer line) under ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / f"{stem}.csv"
     md_path = out_dir / f"{stem}.md"
     frame.to_csv(csv_path, index=False)
-    md_path.write_text(to_markdown(frame, title, footer, floatfmt))
+    md_path.write_text(to_markdown(frame, title, footer, floatfmt, note))
     return [csv_path, md_path]

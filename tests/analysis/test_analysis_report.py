@@ -131,8 +131,17 @@ def test_report_writes_figures_tables_and_provenance(runs_root: Path, tmp_path: 
         & (comparison["backbone"] == "gru")
     ].iloc[0]
     assert (two_link["paper"], two_link["ours"]) == (89.0, pytest.approx(90.0))
-    not_run = comparison[comparison["experiment"] == "c_sample_complexity"]
-    assert not not_run.empty and not_run["ours"].isna().all()  # experiment not run: kept, empty
+    assert comparison["ours"].notna().all() and (comparison["n"] > 0).all()  # no empty rows
+    assert "c_sample_complexity" not in set(comparison["experiment"])  # not run: left out
+    assert len(comparison[comparison["experiment"] == "d_domain_randomisation"]) == 2 * 3 * 3
+    not_run = (
+        "Not run (the paper's numbers without a matching run): "
+        "a_transfer_2+4_to_3 / pretrain / train-4 (1 number); b_transfer_3_to_4 (all 2 numbers); "
+        "c_sample_complexity (all 3 numbers); d_domain_randomisation / train / dr (6 numbers); "
+    )  # ...; the dr agent ran on 3 of the 9 environments
+    md = (out / "paper_comparison.md").read_text()
+    assert md.count(not_run) == 1 and "nan" not in md
+    assert not_run in (out / "report.md").read_text()
     dr_table = pd.read_csv(out / "success_table_d_domain_randomisation_train_gru.csv").set_index(
         "condition"
     )
