@@ -1,7 +1,9 @@
 """Backbone comparison with rliable: IQM and friends with stratified-bootstrap intervals,
 probability of improvement, performance profiles.
 
-Scores are final success rates in ``[0, 1]`` (``eval.csv``). A *task* is one
+Scores are final success rates in percent (``eval.csv``), as everywhere in the report, so the
+optimality gap is taken against 100. An interval needs two runs: for a group of one run (and a
+pair with one) its bounds are NaN, never rliable's zero-width bootstrap. A *task* is one
 (experiment, stage, condition, variant, morphology) cell that every compared backbone has; a backbone's
 score matrix is ``[seeds, tasks]`` over the seeds that have every task.
 
@@ -14,6 +16,7 @@ its state afterwards.
 from __future__ import annotations
 
 import contextlib
+import functools
 import itertools
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -32,9 +35,9 @@ AGGREGATES: Mapping[str, object] = {
     "IQM": metrics.aggregate_iqm,
     "Median": metrics.aggregate_median,
     "Mean": metrics.aggregate_mean,
-    "Optimality gap": metrics.aggregate_optimality_gap,
+    "Optimality gap": functools.partial(metrics.aggregate_optimality_gap, gamma=100.0),
 }
-"""rliable aggregate functions reported, by name (optimality gap: lower is better)."""
+"""rliable aggregate functions reported, by name (optimality gap below 100 %: lower is better)."""
 
 DEFAULT_REPS: int = 2_000
 """Bootstrap replications of ``python -m analysis.report`` (``--reps``)."""
@@ -59,7 +62,7 @@ class ScoreSet:
     """Score matrices for rliable.
 
     Attributes:
-        scores: ``[seeds, tasks]`` success rates per group (backbone).
+        scores: ``[seeds, tasks]`` success (%) per group (backbone).
         tasks: the task keys, in column order.
         seeds: the seeds, in row order, per group.
         notes: what was dropped and why.
@@ -74,14 +77,14 @@ class ScoreSet:
 def score_matrices(
     table: RunTable, by: str = "backbone", experiments: Sequence[str] | None = None
 ) -> ScoreSet:
-    """Build ``[seeds, tasks]`` matrices of final success per value of ``by``."""
+    """Build ``[seeds, tasks]`` matrices of final success (%) per value of ``by``."""
     notes: list[str] = []
     if table.evals.empty:
         return ScoreSet({}, (), {}, ("no eval.csv rows: nothing to compare",))
     ev = table.with_runs(table.evals)
     if experiments is not None:
         ev = ev[ev["experiment"].isin(list(experiments))]
-    ev = ev.assign(score=ev["success_rate"].astype(float))
+    ev = ev.assign(score=100.0 * ev["success_rate"].astype(float))
     groups = sorted(ev[by].astype(str).unique())
     task_sets = [
         {
@@ -122,7 +125,8 @@ def aggregate_intervals(
 
     Returns:
         A long table (group, aggregate, estimate, ci_low, ci_high, n_runs, n_tasks), and rliable's
-        point and interval dictionaries (for ``plot_utils.plot_interval_estimates``).
+        point and interval dictionaries (for ``plot_utils.plot_interval_estimates``); a group of
+        one run has NaN bounds in both.
     """
     funcs = list(AGGREGATES.values())
 
@@ -131,6 +135,10 @@ def aggregate_intervals(
 
     with seeded_numpy(seed):
         point, interval = rly.get_interval_estimates(dict(scores), aggregate, reps=reps)
+    interval = {
+        g: np.full_like(ci, np.nan, dtype=float) if scores[g].shape[0] < 2 else ci
+        for g, ci in interval.items()
+    }
     rows = []
     for g, est in point.items():
         for i, name in enumerate(AGGREGATES):
@@ -154,13 +162,18 @@ def improvement_probabilities(
     """P(X > Y) for every pair of groups (X before Y in sorted order), with 95 % intervals.
 
     Returns:
-        A table (x, y, probability, ci_low, ci_high) and rliable's dictionaries keyed ``"X,Y"``.
+        A table (x, y, probability, ci_low, ci_high, n_x, n_y) and rliable's dictionaries keyed
+        ``"X,Y"``; a pair with a group of one run has NaN bounds.
     """
     pairs = {
         f"{x},{y}": (scores[x], scores[y]) for x, y in itertools.combinations(sorted(scores), 2)
     }
     if not pairs:
-        return pd.DataFrame(columns=["x", "y", "probability", "ci_low", "ci_high"]), {}, {}
+        return (
+            pd.DataFrame(columns=["x", "y", "probability", "ci_low", "ci_high", "n_x", "n_y"]),
+            {},
+            {},
+        )
 
     def poi(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.array([metrics.probability_of_improvement(a, b)])
@@ -172,7 +185,10 @@ def improvement_probabilities(
     cis: dict[str, np.ndarray] = {}
     for key, est in point.items():
         x, y = key.split(",")
-        ci = np.asarray(interval[key]).reshape(2)
+        ci = np.asarray(interval[key], dtype=float).reshape(2)
+        n_x, n_y = scores[x].shape[0], scores[y].shape[0]
+        if min(n_x, n_y) < 2:
+            ci = np.full(2, np.nan)
         probs[key], cis[key] = float(np.ravel(est)[0]), ci
         rows.append(
             {
@@ -181,6 +197,8 @@ def improvement_probabilities(
                 "probability": probs[key],
                 "ci_low": float(ci[0]),
                 "ci_high": float(ci[1]),
+                "n_x": n_x,
+                "n_y": n_y,
             }
         )
     return pd.DataFrame(rows), probs, cis
@@ -192,6 +210,8 @@ def performance_profiles(
     reps: int = DEFAULT_REPS,
     seed: int = DEFAULT_BOOTSTRAP_SEED,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Score-distribution performance profiles at ``taus`` with 95 % bands (rliable)."""
+    """Score-distribution performance profiles at ``taus`` with 95 % bands (rliable); a group of
+    one run has no band (it is left out of the second dictionary)."""
     with seeded_numpy(seed):
-        return rly.create_performance_profile(dict(scores), taus, reps=reps)
+        profiles, cis = rly.create_performance_profile(dict(scores), taus, reps=reps)
+    return profiles, {g: ci for g, ci in cis.items() if scores[g].shape[0] >= 2}

@@ -187,7 +187,7 @@ def aggregate_intervals(
         interval,
         metric_names=names,
         algorithms=sorted(point),
-        xlabel="final success rate",
+        xlabel="final success (%)",
         subfigure_width=3.4,
         row_height=0.8,
         max_ticks=3,
@@ -219,8 +219,8 @@ def performance_profiles(
         taus,
         performance_profile_cis=cis,
         ax=ax,
-        xlabel=r"final success rate $\tau$",
-        ylabel=r"fraction of runs with score $> \tau$",
+        xlabel=r"final success $\tau$ (%)",
+        ylabel=r"fraction of runs with success $> \tau$",
         legend=True,
     )
     fig.tight_layout()

@@ -37,7 +37,7 @@ from analysis import aggregate, stats, tables
 from analysis.load import RunTable, load_runs, relative_to
 
 PROFILE_TAUS: int = 21
-"""Thresholds of the performance profiles: ``np.linspace(0, 1, PROFILE_TAUS)``."""
+"""Thresholds (% success) of the performance profiles: ``np.linspace(0, 100, PROFILE_TAUS)``."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -245,7 +245,7 @@ def build_report(
         censored = int((~per_run["reached"].astype(bool)).sum())
         if censored:
             rep.notes.append(
-                f"sample complexity: {censored} run(s) never reached {threshold:.0%}; they count as their total steps (a lower bound)"
+                f"sample complexity: {censored} run(s) never reached {100 * threshold:g} %; they count as their total steps (a lower bound)"
             )
         for exp, g in per_run.groupby("experiment", sort=True):
             rep.figure(
@@ -358,10 +358,10 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
         return
     agg, point, interval = aggregate.aggregate_intervals(score_set.scores, reps, seed)
     rep.table(
-        agg.rename(columns={"group": "backbone"}),
+        agg.rename(columns=_PCT_COLUMNS),
         "backbones_aggregates",
-        f"Backbones: aggregate final success over {len(score_set.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs, {reps} reps, seed {seed})",
-        floatfmt=".3f",
+        f"Backbones: aggregate final success (%) over {len(score_set.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs, {reps} reps, seed {seed})",
+        floatfmt=".1f",
     )
     rep.figure(
         figures.aggregate_intervals(point, interval, list(aggregate.AGGREGATES)),
@@ -377,10 +377,10 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
             by_exp.append(a)
     if by_exp:
         rep.table(
-            pd.concat(by_exp, ignore_index=True).rename(columns={"group": "backbone"}),
+            pd.concat(by_exp, ignore_index=True).rename(columns=_PCT_COLUMNS),
             "backbones_by_experiment",
-            "Backbones: IQM of final success per experiment (95 % CIs)",
-            floatfmt=".3f",
+            "Backbones: IQM of final success (%) per experiment (95 % CIs)",
+            floatfmt=".1f",
         )
     if len(score_set.scores) < 2:
         rep.notes.append("probability of improvement: needs two or more backbones; skipped")
@@ -397,13 +397,22 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
             "backbones_improvement_probability",
             "Backbones: probability of improvement",
         )
-    taus = np.linspace(0.0, 1.0, PROFILE_TAUS)
+    taus = np.linspace(0.0, 100.0, PROFILE_TAUS)
     profiles, pcis = aggregate.performance_profiles(score_set.scores, taus, reps, seed)
     rep.figure(
         figures.performance_profiles(profiles, pcis, taus),
         "backbones_performance_profile",
         "Backbones: performance profiles of final success (95 % bands)",
     )
+
+
+_PCT_COLUMNS: dict[str, str] = {
+    "group": "backbone",
+    "estimate": "estimate_pct",
+    "ci_low": "ci_low_pct",
+    "ci_high": "ci_high_pct",
+}
+"""The rliable aggregate columns as the report's tables name them (success in percent)."""
 
 
 def _report_md(rep: _Report) -> str:

@@ -2,6 +2,8 @@
 
 Percentiles use numpy's default linear interpolation (``np.percentile``), the same as pandas'
 ``quantile``: the 25-75 band of ``[100, 200, 300, 400]`` is ``[175, 325]`` around a median 250.
+Success is in percent in every output. An interval over seeds needs two seeds: where ``n`` is 1
+its bounds are NaN (:data:`NO_INTERVAL` in the Markdown tables), never a zero-width interval.
 """
 
 from __future__ import annotations
@@ -18,6 +20,9 @@ SUCCESS_METRIC: str = "success_rate"
 
 DEFAULT_THRESHOLD: float = 0.9
 """Success rate that defines sample complexity (the paper's 90 %)."""
+
+NO_INTERVAL: str = "n = 1: no interval"
+"""What a table or figure shows in place of an interval over one seed."""
 
 SCRATCH: str = "scratch"
 """The ``condition`` tag of the from-scratch baseline that ratios are taken against."""
@@ -72,21 +77,30 @@ def align_curves(curves: pd.DataFrame, group: Sequence[str] = PANEL) -> pd.DataF
     return pd.concat(pieces, ignore_index=True)
 
 
+def no_interval(frame: pd.DataFrame, columns: Sequence[str], n: str = "n") -> pd.DataFrame:
+    """``frame`` with ``columns`` NaN in the rows where ``n`` is 1 (no interval over one seed)."""
+    out = frame.copy()
+    if not out.empty:
+        out[list(columns)] = out[list(columns)].astype(float)
+        out.loc[out[n] == 1, list(columns)] = np.nan
+    return out
+
+
 def quantile_curves(aligned: pd.DataFrame) -> pd.DataFrame:
-    """Median and 25/75 percentiles over seeds per group (panel, condition, variant) and step."""
+    """Median and 25/75 percentiles of success (%) over seeds per group and step."""
     cols = [*GROUP, "step"]
     if aligned.empty:
-        return pd.DataFrame(columns=[*cols, "n", "median", "q25", "q75"])
-    g = aligned.groupby(cols, dropna=False)["value"]
+        return pd.DataFrame(columns=[*cols, "n", "median_pct", "q25_pct", "q75_pct"])
+    g = (100.0 * aligned["value"]).groupby([aligned[c] for c in cols], dropna=False)
     out = pd.DataFrame(
         {
             "n": g.size(),
-            "median": g.median(),
-            "q25": g.quantile(0.25),
-            "q75": g.quantile(0.75),
+            "median_pct": g.median(),
+            "q25_pct": g.quantile(0.25),
+            "q75_pct": g.quantile(0.75),
         }
     ).reset_index()
-    return out
+    return no_interval(out, ["q25_pct", "q75_pct"])
 
 
 def steps_to_threshold(
@@ -157,6 +171,7 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
     ``reduction_factor = 1 / ratio`` (its "nearly a factor of 10"). A median is exact only when
     more than half of the runs reached the threshold (censored runs are the longest); otherwise
     ``median_censored`` is true, the median is a lower bound, and the ratios involving it are NaN.
+    ``q25`` and ``q75`` are NaN for a group of one seed.
     """
     cols = [
         *GROUP,
@@ -194,7 +209,7 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
     out["ratio_to_scratch"] = exact / np.asarray(base, dtype=float)
     out["improvement_pct"] = 100.0 * (1.0 - out["ratio_to_scratch"])
     out["reduction_factor"] = 1.0 / out["ratio_to_scratch"]
-    return out[cols]
+    return no_interval(out[cols], ["q25", "q75"])
 
 
 def _scratch_median(summary: pd.DataFrame, exact: pd.Series, row: pd.Series) -> float:
@@ -236,7 +251,7 @@ def final_success(table: RunTable) -> pd.DataFrame:
             "q75_pct": g.quantile(0.75),
         }
     ).reset_index()
-    return out[cols]
+    return no_interval(out[cols], ["q25_pct", "q75_pct"])
 
 
 def success_pivot(final: pd.DataFrame, value: str = "mean_pct") -> pd.DataFrame:

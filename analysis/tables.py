@@ -227,11 +227,58 @@ def not_run(comparison: pd.DataFrame) -> tuple[pd.DataFrame, str]:
     return comparison[ran].reset_index(drop=True), line if parts else ""
 
 
+INTERVAL_COLUMNS: tuple[str, ...] = (
+    "q25",
+    "q75",
+    "q25_pct",
+    "q75_pct",
+    "ours_q25",
+    "ours_q75",
+    "ci_low",
+    "ci_high",
+    "ci_low_pct",
+    "ci_high_pct",
+)
+"""Bounds of intervals over seeds: shown as :data:`analysis.stats.NO_INTERVAL` in Markdown where
+a count column (:data:`COUNT_COLUMNS`) of the row is 1."""
+
+COUNT_COLUMNS: tuple[str, ...] = ("n", "n_runs", "n_x", "n_y")
+"""Columns that count the seeds (runs) behind a row."""
+
+
+def show_no_interval(frame: pd.DataFrame, floatfmt: str = ".1f") -> pd.DataFrame:
+    """``frame`` for display: the NaN interval bounds of rows over one seed read
+    :data:`analysis.stats.NO_INTERVAL` (the other numbers of those columns formatted with
+    ``floatfmt``)."""
+    from analysis.stats import NO_INTERVAL
+
+    counts = [c for c in COUNT_COLUMNS if c in frame.columns]
+    bounds = [c for c in INTERVAL_COLUMNS if c in frame.columns]
+    if frame.empty or not counts or not bounds:
+        return frame
+    one = np.logical_or.reduce([pd.to_numeric(frame[c], errors="coerce") == 1 for c in counts])
+    out = frame.copy()
+    for col in bounds:
+        values = pd.to_numeric(frame[col], errors="coerce")
+        blank = one & values.isna()
+        if not blank.any():
+            continue
+        out[col] = [
+            NO_INTERVAL if b else ("nan" if pd.isna(v) else format(v, floatfmt))
+            for v, b in zip(values, blank, strict=True)
+        ]
+    return out
+
+
 def to_markdown(
     frame: pd.DataFrame, title: str, footer: str, floatfmt: str = ".1f", note: str = ""
 ) -> str:
-    """A Markdown section: a heading, the table (``pandas.to_markdown``), ``note``, the footer."""
-    body = frame.to_markdown(index=False, floatfmt=floatfmt) if not frame.empty else "_(no rows)_"
+    """A Markdown section: a heading, the table (``pandas.to_markdown``), ``note``, the footer.
+
+    Interval bounds of a row over one seed read :data:`analysis.stats.NO_INTERVAL`.
+    """
+    shown = show_no_interval(frame, floatfmt)
+    body = shown.to_markdown(index=False, floatfmt=floatfmt) if not frame.empty else "_(no rows)_"
     if note:
         body += f"\n\n{note}"
     return f"## {title}\n\n{body}\n\n_{footer}_\n"

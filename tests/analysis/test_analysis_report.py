@@ -153,7 +153,15 @@ def test_report_writes_figures_tables_and_provenance(runs_root: Path, tmp_path: 
     agg = pd.read_csv(out / "backbones_aggregates.csv").set_index(["backbone", "aggregate"])
     assert set(agg.index.get_level_values(0)) == {"gru", "mlp"}
     iqm = agg.loc[("mlp", "IQM")]
-    assert iqm["ci_low"] <= iqm["estimate"] <= iqm["ci_high"] and iqm["n_runs"] == 3
+    assert iqm["ci_low_pct"] <= iqm["estimate_pct"] <= iqm["ci_high_pct"] and iqm["n_runs"] == 3
+    final = pd.read_csv(out / "final_success.csv")
+    # every cell of final_success is a task both backbones share, with 3 seeds each: the mean
+    # over (run, task) is the mean of the cells' means, in % as in final_success
+    assert agg.loc[("mlp", "Mean"), "estimate_pct"] == pytest.approx(
+        final[final["backbone"] == "mlp"]["mean_pct"].mean()
+    )
+    curves = pd.read_csv(out / "transfer_curves.csv")
+    assert curves["median_pct"].max() == pytest.approx(95.0)  # 0.95 written, in %
     poi = pd.read_csv(out / "backbones_improvement_probability.csv").iloc[0]
     # 14 tasks: on the 5 of a_* both backbones score the same (P = 0.5 each), on the 9 DR cells
     # mlp is 0.2 above gru for every seed (P = 0): P(gru > mlp) = 5 * 0.5 / 14

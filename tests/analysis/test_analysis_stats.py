@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import scipy.stats
 
@@ -118,8 +119,10 @@ def test_curve_quantiles_by_hand(transfer_root: Path) -> None:
     # at step 200 the four scratch seeds read 0.95, 0.95, 0.5*200/300, 0.5*200/400
     values = np.array([0.95, 0.95, 1 / 3, 0.25])
     assert row["n"] == 4
-    assert row["median"] == pytest.approx(np.median(values))
-    assert (row["q25"], row["q75"]) == pytest.approx(tuple(np.percentile(values, [25, 75])))
+    assert row["median_pct"] == pytest.approx(100 * np.median(values))  # success in %
+    assert (row["q25_pct"], row["q75_pct"]) == pytest.approx(
+        tuple(100 * np.percentile(values, [25, 75]))
+    )
 
 
 def test_align_curves_interpolates_inside_each_run(tmp_path: Path, make_run) -> None:
@@ -212,7 +215,7 @@ def test_score_matrices_use_shared_tasks_and_seeds(tmp_path: Path, make_run) -> 
     s = aggregate.score_matrices(load_runs(tmp_path))
     assert s.tasks == (("d", "train", "dr", "", "env1"), ("d", "train", "dr", "", "env2"))
     assert s.scores["gru"].shape == (3, 2)
-    assert np.allclose(s.scores["mlp"][:, 0], [0.0, 0.1, 0.2])
+    assert np.allclose(s.scores["mlp"][:, 0], [0.0, 10.0, 20.0])  # success in %
     assert any("not shared" in n for n in s.notes)
 
 
@@ -233,3 +236,59 @@ def test_presets_are_different_models(tmp_path: Path, make_run) -> None:
     final = stats.final_success(table).set_index("backbone")
     assert final.loc["gru[paper]", "mean_pct"] == pytest.approx(50.0)
     assert final.loc["gru", "n"] == 2 and final.loc["gru", "mean_pct"] == pytest.approx(10.0)
+
+
+def test_optimality_gap_is_taken_against_100_percent() -> None:
+    scores = np.array([[20.0, 90.0], [60.0, 110.0]])  # [runs, tasks], success in %
+    point, _, _ = aggregate.aggregate_intervals({"a": scores}, reps=10, seed=0)
+    gap = point[point["aggregate"] == "Optimality gap"]["estimate"].item()
+    assert gap == pytest.approx(np.mean([80.0, 10.0, 40.0, 0.0]))
+
+
+def test_one_seed_has_no_interval(tmp_path: Path, make_run, crossing_curve) -> None:
+    for backbone, seeds in (("gru", [0, 1, 2]), ("mlp", [0])):
+        for seed in seeds:
+            make_run(
+                tmp_path,
+                experiment="x",
+                stage="ft",
+                condition="scratch",
+                backbone=backbone,
+                seed=seed,
+                curve=crossing_curve(200 + 100 * seed, STEPS),
+                target="env4",
+                evals={"env4": 0.5 + 0.1 * seed, "env1": 0.2},
+            )
+    table = load_runs(tmp_path)
+    final = stats.final_success(table).set_index(["backbone", "morphology"])
+    assert final.loc[("mlp", "env4"), "n"] == 1
+    assert final.loc[("mlp", "env4"), "median_pct"] == pytest.approx(50.0)
+    assert final.loc[("mlp", "env4"), ["q25_pct", "q75_pct"]].isna().all()  # not [50, 50]
+    assert final.loc[("gru", "env4"), ["q25_pct", "q75_pct"]].notna().all()
+    curves = stats.align_curves(stats.target_curves(table))
+    q = stats.quantile_curves(curves)
+    assert q[q["backbone"] == "mlp"][["q25_pct", "q75_pct"]].isna().all().all()
+    summary = stats.summarise_sample_complexity(stats.sample_complexity(curves, table))
+    one = summary[summary["backbone"] == "mlp"].iloc[0]
+    assert one["median"] == 200.0 and np.isnan(one["q25"]) and np.isnan(one["q75"])
+
+    s = aggregate.score_matrices(table)
+    agg, _, interval = aggregate.aggregate_intervals(s.scores, reps=20, seed=0)
+    mlp = agg[agg["group"] == "mlp"]
+    assert mlp["estimate"].notna().all() and mlp[["ci_low", "ci_high"]].isna().all().all()
+    assert np.isnan(interval["mlp"]).all() and not np.isnan(interval["gru"]).any()
+    poi, _, cis = aggregate.improvement_probabilities(s.scores, reps=20, seed=0)
+    assert poi[["ci_low", "ci_high"]].isna().all().all() and poi.iloc[0]["n_y"] == 1
+    _, bands = aggregate.performance_profiles(s.scores, np.linspace(0, 100, 5), reps=20, seed=0)
+    assert set(bands) == {"gru"}
+
+
+def test_markdown_says_no_interval_for_one_seed() -> None:
+    from analysis.tables import to_markdown
+
+    frame = pd.DataFrame(
+        {"cell": ["a", "b"], "n": [1, 3], "q25_pct": [np.nan, 12.34], "q75_pct": [np.nan, 56.78]}
+    )
+    md = to_markdown(frame, "t", "f")
+    assert md.count("n = 1: no interval") == 2
+    assert "12.3" in md and "56.8" in md and "nan" not in md
