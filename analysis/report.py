@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from analysis import aggregate, stats, tables
+from analysis import aggregate, labels, stats, tables
 from analysis.load import RunTable, load_runs, relative_to
 
 PROFILE_TAUS: int = 21
@@ -219,7 +219,8 @@ def build_report(
             rep.figure(
                 figures.transfer_curves(g, str(exp), threshold),
                 f"transfer_curves_{exp}",
-                f"{exp}: success on the target vs env steps (median, 25-75 %)",
+                f"{labels.experiment_title(exp)}: success on the target vs env steps "
+                f"(median, {labels.INTERVAL_IQR})",
             )
 
     # Paper numbers.
@@ -239,26 +240,28 @@ def build_report(
         rep.table(
             summary,
             "sample_complexity",
-            f"Env steps to {100 * threshold:.0f} % success (median, IQR) and ratio to scratch",
+            f"Env steps to {labels.percent(threshold)} success (median, IQR) and ratio to scratch",
             floatfmt=".3g",
         )
         censored = int((~per_run["reached"].astype(bool)).sum())
         if censored:
             rep.notes.append(
-                f"sample complexity: {censored} run(s) never reached {100 * threshold:g} %; they count as their total steps (a lower bound)"
+                f"sample complexity: {censored} run(s) never reached {labels.percent(threshold)}; they count as their total steps (a lower bound)"
             )
         for exp, g in per_run.groupby("experiment", sort=True):
-            rep.figure(
-                figures.sample_complexity_bars(g, str(exp), threshold),
-                f"sample_complexity_{exp}",
-                f"{exp}: env steps to {threshold:.0%} success",
-            )
             s = summary[summary["experiment"] == exp]
+            title = labels.experiment_title(exp)
+            rep.figure(
+                figures.sample_complexity_bars(g, s, str(exp), threshold),
+                f"sample_complexity_{exp}",
+                f"{title}: env steps to {labels.percent(threshold)} success "
+                f"(median, {labels.INTERVAL_IQR}; groups that did not reach it are marked)",
+            )
             if (s["condition"] != stats.SCRATCH).any() and s["ratio_to_scratch"].notna().any():
                 rep.figure(
                     figures.sample_complexity_ratios(s, str(exp), _paper_ratios(paper, str(exp))),
                     f"sample_complexity_ratio_{exp}",
-                    f"{exp}: median steps pretrained / from scratch",
+                    f"{title}: median steps pretrained / from scratch",
                 )
             else:
                 rep.notes.append(
@@ -271,44 +274,55 @@ def build_report(
         for (exp, stage), g in final.groupby(["experiment", "stage"], sort=True):
             if g["morphology"].nunique() < 2:
                 continue
+            where = f"{labels.experiment_title(exp)}, {labels.stage_words(stage)}"
             pivots = {
-                f"ours ({b})": stats.success_pivot(gb) for b, gb in g.groupby("backbone", sort=True)
+                f"ours: {b}": stats.success_pivot(gb) for b, gb in g.groupby("backbone", sort=True)
             }
             p = paper[
                 (paper["experiment"] == exp)
                 & (paper["stage"] == stage)
                 & (paper["metric"] == "success_rate_pct")
             ]
+            paper_means = None
             if not p.empty:
-                pp = p.rename(columns={"eval_env": "morphology", "value": "mean_pct"})
+                pp = p.rename(columns={"value": "mean_pct"}).assign(
+                    morphology=p["eval_env"].map(tables.canonical_env)
+                )
                 pivots["paper"] = stats.success_pivot(pp)
-            rep.figure(
-                figures.success_heatmaps(pivots, f"{exp} / {stage}: success (%)"),
-                f"success_heatmap_{exp}_{stage}",
-                f"{exp} / {stage}: models x environments success (%)",
-            )
-            means = [
-                pd.DataFrame(
+                paper_means = pd.DataFrame(
                     {
-                        "condition": pv.index,
-                        "mean_success_pct": pv.mean(axis=1).to_numpy(),
-                        "source": name,
+                        "source": "paper",
+                        "condition": pivots["paper"].index,
+                        "mean_pct": pivots["paper"].mean(axis=1).to_numpy(),
                     }
                 )
-                for name, pv in pivots.items()
-            ]
+            rep.figure(
+                figures.success_heatmaps(
+                    pivots,
+                    f"{where}: final success (%) per model and environment",
+                    f"ours: mean over {labels.n_seeds(g['n'])} per cell, no interval shown "
+                    "(quartiles in final_success.md); paper: the reported number",
+                ),
+                f"success_heatmap_{exp}_{stage}",
+                f"{where}: models x environments final success (%)",
+            )
+            per_seed = stats.mean_over_environments(table, str(exp), str(stage))
+            per_seed = per_seed.assign(
+                source="ours: " + per_seed["backbone"].astype(str),
+                condition=stats.model_names(per_seed),
+            )
             rep.figure(
                 figures.mean_success_bars(
-                    pd.concat(means, ignore_index=True), f"{exp} / {stage}: mean over environments"
+                    per_seed, paper_means, f"{where}: mean final success over environments"
                 ),
                 f"mean_success_{exp}_{stage}",
-                f"{exp} / {stage}: mean success over environments per model",
+                f"{where}: mean final success over environments per model",
             )
             for b, gb in g.groupby("backbone", sort=True):
                 rep.table(
                     stats.success_pivot(gb).reset_index(),
                     f"success_table_{exp}_{stage}_{b}",
-                    f"{exp} / {stage} / {b}: success (%) by model and environment",
+                    f"{where}, {b}: final success (%) by model and environment",
                 )
 
     # Ours beside the paper.
@@ -340,7 +354,10 @@ def _paper_ratios(paper: pd.DataFrame, experiment: str) -> pd.DataFrame:
     )
     return pd.DataFrame(
         {
-            "panel": p["stage"] + " \u2192 " + p["eval_env"],
+            "panel": [
+                labels.panel_title(st, tables.canonical_env(e))
+                for st, e in zip(p["stage"], p["eval_env"], strict=True)
+            ],
             "condition": p["condition"],
             "source": "paper",
             "ratio_to_scratch": ratio,
@@ -363,8 +380,11 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
         f"Backbones: aggregate final success (%) over {len(score_set.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs, {reps} reps, seed {seed})",
         floatfmt=".1f",
     )
+    n_runs = {g: int(m.shape[0]) for g, m in score_set.scores.items()}
     rep.figure(
-        figures.aggregate_intervals(point, interval, list(aggregate.AGGREGATES)),
+        figures.aggregate_intervals(
+            point, interval, list(aggregate.AGGREGATES), n_runs, len(score_set.tasks), reps
+        ),
         "backbones_aggregates",
         "Backbones: IQM, median, mean, optimality gap of final success (95 % CIs)",
     )
@@ -393,14 +413,14 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
             floatfmt=".3f",
         )
         rep.figure(
-            figures.improvement_probabilities(probs, cis),
+            figures.improvement_probabilities(probs, cis, n_runs, reps),
             "backbones_improvement_probability",
             "Backbones: probability of improvement",
         )
     taus = np.linspace(0.0, 100.0, PROFILE_TAUS)
     profiles, pcis = aggregate.performance_profiles(score_set.scores, taus, reps, seed)
     rep.figure(
-        figures.performance_profiles(profiles, pcis, taus),
+        figures.performance_profiles(profiles, pcis, taus, n_runs, reps),
         "backbones_performance_profile",
         "Backbones: performance profiles of final success (95 % bands)",
     )

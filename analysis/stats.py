@@ -254,6 +254,21 @@ def final_success(table: RunTable) -> pd.DataFrame:
     return no_interval(out[cols], ["q25_pct", "q75_pct"])
 
 
+def mean_over_environments(table: RunTable, experiment: str, stage: str) -> pd.DataFrame:
+    """Per run of ``experiment`` / ``stage``: its final success (%) averaged over the
+    morphologies its ``eval.csv`` has (columns ``run, backbone, condition, variant, seed,
+    mean_pct, n_envs``)."""
+    cols = ["run", "backbone", "condition", "variant", "seed"]
+    if table.evals.empty or table.runs.empty:
+        return pd.DataFrame(columns=[*cols, "mean_pct", "n_envs"])
+    ev = table.with_runs(table.evals)
+    ev = ev[(ev["experiment"] == experiment) & (ev["stage"] == stage)]
+    g = (100.0 * ev["success_rate"].astype(float)).groupby(
+        [ev[c] for c in cols], dropna=False, sort=True
+    )
+    return pd.DataFrame({"mean_pct": g.mean(), "n_envs": g.size()}).reset_index()
+
+
 def success_pivot(final: pd.DataFrame, value: str = "mean_pct") -> pd.DataFrame:
     """Models x morphologies of one (experiment, stage, backbone) slice of :func:`final_success`.
 
@@ -279,10 +294,10 @@ def _natural(labels: Sequence[str]) -> list[str]:
     return sorted(labels, key=key)
 
 
-def model_names(frame: pd.DataFrame) -> pd.Series:
-    """``condition``, or ``condition [variant]`` where the row has a variant."""
+def model_names(frame: pd.DataFrame, join: str = " ") -> pd.Series:
+    """``condition``, or ``condition [variant]`` where the row has a variant (``join`` between)."""
     condition = frame["condition"].astype(str)
     if "variant" not in frame.columns:
         return condition
     variant = frame["variant"].fillna("").astype(str)
-    return condition.where(variant == "", condition + " [" + variant + "]")
+    return condition.where(variant == "", condition + join + "[" + variant + "]")
