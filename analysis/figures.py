@@ -71,9 +71,8 @@ def _pin_legends(fig: Figure) -> None:
     moves onto the provenance line. Pinned (and the layout engine off), it stays where the layout
     put it.
     """
-    renderer = fig.canvas.get_renderer()
     for legend in fig.legends:
-        box = legend.get_window_extent(renderer).transformed(fig.transFigure.inverted())
+        box = legend.get_window_extent().transformed(fig.transFigure.inverted())
         legend.set_bbox_to_anchor(box, transform=fig.transFigure)
         legend.set_loc("center")
 

@@ -162,9 +162,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         paper_path=args.paper,
     )
     for run, spans in sorted(table.gaps.items()):
-        where = ", ".join(f"{a}-{b}" for a, b in spans)
+        steps = ", ".join(f"{a}-{b}" for a, b in spans)
         print(
-            f"warning: {run}: its curve has a gap (no metrics between steps {where})",
+            f"warning: {run}: its curve has a gap (no metrics between steps {steps})",
             file=sys.stderr,
         )
     print(f"report: {args.out / 'report.md'} ({len(table.runs)} runs)")
@@ -438,7 +438,7 @@ _PCT_COLUMNS: dict[str, str] = {
 def _report_md(rep: _Report) -> str:
     notes = "\n".join(f"- {n}" for n in rep.notes) or "- none"
     body = "\n".join(rep.sections)
-    return f"# Report\n\n_{rep.footer}_\n\n## Notes (what was skipped)\n\n{notes}\n\n{body}\n_{rep.footer}_\n"
+    return f"# Report\n\n_{rep.footer}_\n\n## Notes (what was skipped or flagged)\n\n{notes}\n\n{body}\n_{rep.footer}_\n"
 
 
 def _provenance_md(
@@ -462,7 +462,8 @@ def _provenance_md(
         "",
     ]
     lines += [
-        f"- {r.run} ({r.experiment} / {r.stage} / {r.condition} / {r.backbone} / seed {r.seed})"
+        f"- {r.run} ({r.experiment} / {r.stage} / {r.condition} / {r.backbone} / seed {r.seed}, "
+        f"group {r.group})"
         for r in table.runs.itertuples()
     ]
     lines += ["", "## Outputs", ""]
