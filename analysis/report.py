@@ -2,7 +2,8 @@
 
 Writes under ``DIR``:
 
-* ``runs.{csv,md}``: the runs read (experiment, stage, condition, backbone, seed, ...);
+* ``runs.{csv,md}``: the runs read (experiment, stage, condition, backbone, seed, group, ...);
+* ``seed_groups.{csv,md}``: the groups of runs pooled as seeds (:mod:`analysis.load`);
 * ``final_success.{csv,md}``: final success (``eval.csv``) over seeds per cell, in percent;
 * ``transfer_curves.csv`` and ``transfer_curves_<experiment>.{png,pdf}``: success on the target
   versus env steps, median and 25-75 percentiles over seeds, per condition;
@@ -10,7 +11,8 @@ Writes under ``DIR``:
   ``sample_complexity_<experiment>.{png,pdf}`` and ``sample_complexity_ratio_<experiment>.*``;
 * ``success_heatmap_<experiment>_<stage>.*`` and ``mean_success_<experiment>_<stage>.*``: the
   models x environments table (the paper's Table II), ours per backbone beside the paper's;
-* ``paper_comparison.{csv,md}``: every number of ``baselines/paper_results.csv`` beside ours;
+* ``paper_comparison.{csv,md}``: every number of ``baselines/paper_results.csv`` that we ran,
+  beside ours, and one line naming those not run;
 * ``backbones_aggregates.{csv,md,png,pdf}``, ``backbones_by_experiment.{csv,md}``,
   ``backbones_improvement_probability.*``, ``backbones_performance_profile.*``: rliable;
 * ``report.md`` (everything, with notes on what was skipped) and ``PROVENANCE.md``.
@@ -31,12 +33,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from analysis import aggregate, stats, tables
+from analysis import aggregate, labels, stats, tables
 from analysis.load import RunTable, load_runs, relative_to
 from morph.cli import HelpFormatter
 
 PROFILE_TAUS: int = 21
-"""Thresholds of the performance profiles: ``np.linspace(0, 1, PROFILE_TAUS)``."""
+"""Thresholds (% success) of the performance profiles: ``np.linspace(0, 100, PROFILE_TAUS)``."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -113,10 +115,12 @@ class _Report:
         self.sections: list[str] = []
         self.notes: list[str] = []
 
-    def table(self, frame: pd.DataFrame, stem: str, title: str, floatfmt: str = ".1f") -> None:
+    def table(
+        self, frame: pd.DataFrame, stem: str, title: str, floatfmt: str = ".1f", note: str = ""
+    ) -> None:
         stem = _safe_stem(stem)
-        self.files += tables.write_table(frame, self.out, stem, title, self.footer, floatfmt)
-        self.sections.append(tables.to_markdown(frame, title, self.footer, floatfmt))
+        self.files += tables.write_table(frame, self.out, stem, title, self.footer, floatfmt, note)
+        self.sections.append(tables.to_markdown(frame, title, self.footer, floatfmt, note))
 
     def figure(self, fig: object, stem: str, caption: str) -> None:
         from analysis import figures
@@ -161,9 +165,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         paper_path=args.paper,
     )
     for run, spans in sorted(table.gaps.items()):
-        where = ", ".join(f"{a}-{b}" for a, b in spans)
+        steps = ", ".join(f"{a}-{b}" for a, b in spans)
         print(
-            f"warning: {run}: its curve has a gap (no metrics between steps {where})",
+            f"warning: {run}: its curve has a gap (no metrics between steps {steps})",
             file=sys.stderr,
         )
     print(f"report: {args.out / 'report.md'} ({len(table.runs)} runs)")
@@ -192,6 +196,11 @@ def build_report(
     rep.notes += table.notes
     runs = table.runs.drop(columns=["run_dir"])
     rep.table(runs, "runs", "Runs")
+    rep.table(
+        tables.seed_groups(table.runs),
+        "seed_groups",
+        "Seed groups: runs pooled as seeds (everything in config.json but the seed matches)",
+    )
 
     final = stats.final_success(table)
     if final.empty:
@@ -213,7 +222,8 @@ def build_report(
             rep.figure(
                 figures.transfer_curves(g, str(exp), threshold),
                 f"transfer_curves_{exp}",
-                f"{exp}: success on the target vs env steps (median, 25-75 %)",
+                f"{labels.experiment_title(exp)}: success on the target vs env steps "
+                f"(median, {labels.INTERVAL_IQR})",
             )
 
     # Paper numbers.
@@ -233,26 +243,28 @@ def build_report(
         rep.table(
             summary,
             "sample_complexity",
-            f"Env steps to {100 * threshold:.0f} % success (median, IQR) and ratio to scratch",
+            f"Env steps to {labels.percent(threshold)} success (median, IQR) and ratio to scratch",
             floatfmt=".3g",
         )
         censored = int((~per_run["reached"].astype(bool)).sum())
         if censored:
             rep.notes.append(
-                f"sample complexity: {censored} run(s) never reached {threshold:.0%}; they count as their total steps (a lower bound)"
+                f"sample complexity: {censored} run(s) never reached {labels.percent(threshold)}; they count as their total steps (a lower bound)"
             )
         for exp, g in per_run.groupby("experiment", sort=True):
-            rep.figure(
-                figures.sample_complexity_bars(g, str(exp), threshold),
-                f"sample_complexity_{exp}",
-                f"{exp}: env steps to {threshold:.0%} success",
-            )
             s = summary[summary["experiment"] == exp]
+            title = labels.experiment_title(exp)
+            rep.figure(
+                figures.sample_complexity_bars(g, s, str(exp), threshold),
+                f"sample_complexity_{exp}",
+                f"{title}: env steps to {labels.percent(threshold)} success "
+                f"(median, {labels.INTERVAL_IQR}; groups that did not reach it are marked)",
+            )
             if (s["condition"] != stats.SCRATCH).any() and s["ratio_to_scratch"].notna().any():
                 rep.figure(
                     figures.sample_complexity_ratios(s, str(exp), _paper_ratios(paper, str(exp))),
                     f"sample_complexity_ratio_{exp}",
-                    f"{exp}: median steps pretrained / from scratch",
+                    f"{title}: median steps pretrained / from scratch",
                 )
             else:
                 rep.notes.append(
@@ -265,55 +277,63 @@ def build_report(
         for (exp, stage), g in final.groupby(["experiment", "stage"], sort=True):
             if g["morphology"].nunique() < 2:
                 continue
+            where = f"{labels.experiment_title(exp)}, {labels.stage_words(stage)}"
             pivots = {
-                f"ours ({b})": stats.success_pivot(gb) for b, gb in g.groupby("backbone", sort=True)
+                f"ours: {b}": stats.success_pivot(gb) for b, gb in g.groupby("backbone", sort=True)
             }
             p = paper[
                 (paper["experiment"] == exp)
                 & (paper["stage"] == stage)
                 & (paper["metric"] == "success_rate_pct")
             ]
+            paper_means = None
             if not p.empty:
-                pp = p.rename(columns={"eval_env": "morphology", "value": "mean_pct"})
+                pp = p.rename(columns={"value": "mean_pct"}).assign(
+                    morphology=p["eval_env"].map(tables.canonical_env)
+                )
                 pivots["paper"] = stats.success_pivot(pp)
-            rep.figure(
-                figures.success_heatmaps(pivots, f"{exp} / {stage}: success (%)"),
-                f"success_heatmap_{exp}_{stage}",
-                f"{exp} / {stage}: models x environments success (%)",
-            )
-            means = [
-                pd.DataFrame(
+                paper_means = pd.DataFrame(
                     {
-                        "condition": pv.index,
-                        "mean_success_pct": pv.mean(axis=1).to_numpy(),
-                        "source": name,
+                        "source": "paper",
+                        "condition": pivots["paper"].index,
+                        "mean_pct": pivots["paper"].mean(axis=1).to_numpy(),
                     }
                 )
-                for name, pv in pivots.items()
-            ]
+            rep.figure(
+                figures.success_heatmaps(
+                    pivots,
+                    f"{where}: final success (%) per model and environment",
+                    f"ours: mean over {labels.n_seeds(g['n'])} per cell, no interval shown "
+                    "(quartiles in final_success.md); paper: the reported number",
+                ),
+                f"success_heatmap_{exp}_{stage}",
+                f"{where}: models x environments final success (%)",
+            )
+            per_seed = stats.mean_over_environments(table, str(exp), str(stage))
+            per_seed = per_seed.assign(
+                source="ours: " + per_seed["backbone"].astype(str),
+                condition=stats.model_names(per_seed),
+            )
             rep.figure(
                 figures.mean_success_bars(
-                    pd.concat(means, ignore_index=True), f"{exp} / {stage}: mean over environments"
+                    per_seed, paper_means, f"{where}: mean final success over environments"
                 ),
                 f"mean_success_{exp}_{stage}",
-                f"{exp} / {stage}: mean success over environments per model",
+                f"{where}: mean final success over environments per model",
             )
             for b, gb in g.groupby("backbone", sort=True):
                 rep.table(
                     stats.success_pivot(gb).reset_index(),
                     f"success_table_{exp}_{stage}_{b}",
-                    f"{exp} / {stage} / {b}: success (%) by model and environment",
+                    f"{where}, {b}: final success (%) by model and environment",
                 )
 
     # Ours beside the paper.
     if not paper.empty:
-        comparison = tables.paper_comparison(paper, final, summary)
-        missing = int(comparison["ours"].isna().sum())
+        comparison, missing = tables.not_run(tables.paper_comparison(paper, final, summary))
         if missing:
-            rep.notes.append(
-                f"paper comparison: {missing} of the paper's numbers have no matching run (experiment not run)"
-            )
-        rep.table(comparison, "paper_comparison", "Ours beside the paper")
+            rep.notes.append(f"paper comparison: {missing}")
+        rep.table(comparison, "paper_comparison", "Ours beside the paper", note=missing)
 
     _backbone_section(table, rep, reps, seed)
 
@@ -337,7 +357,10 @@ def _paper_ratios(paper: pd.DataFrame, experiment: str) -> pd.DataFrame:
     )
     return pd.DataFrame(
         {
-            "panel": p["stage"] + " \u2192 " + p["eval_env"],
+            "panel": [
+                labels.panel_title(st, tables.canonical_env(e))
+                for st, e in zip(p["stage"], p["eval_env"], strict=True)
+            ],
             "condition": p["condition"],
             "source": "paper",
             "ratio_to_scratch": ratio,
@@ -355,13 +378,16 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
         return
     agg, point, interval = aggregate.aggregate_intervals(score_set.scores, reps, seed)
     rep.table(
-        agg.rename(columns={"group": "backbone"}),
+        agg.rename(columns=_PCT_COLUMNS),
         "backbones_aggregates",
-        f"Backbones: aggregate final success over {len(score_set.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs, {reps} reps, seed {seed})",
-        floatfmt=".3f",
+        f"Backbones: aggregate final success (%) over {len(score_set.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs, {reps} reps, seed {seed})",
+        floatfmt=".1f",
     )
+    n_runs = {g: int(m.shape[0]) for g, m in score_set.scores.items()}
     rep.figure(
-        figures.aggregate_intervals(point, interval, list(aggregate.AGGREGATES)),
+        figures.aggregate_intervals(
+            point, interval, list(aggregate.AGGREGATES), n_runs, len(score_set.tasks), reps
+        ),
         "backbones_aggregates",
         "Backbones: IQM, median, mean, optimality gap of final success (95 % CIs)",
     )
@@ -374,10 +400,10 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
             by_exp.append(a)
     if by_exp:
         rep.table(
-            pd.concat(by_exp, ignore_index=True).rename(columns={"group": "backbone"}),
+            pd.concat(by_exp, ignore_index=True).rename(columns=_PCT_COLUMNS),
             "backbones_by_experiment",
-            "Backbones: IQM of final success per experiment (95 % CIs)",
-            floatfmt=".3f",
+            "Backbones: IQM of final success (%) per experiment (95 % CIs)",
+            floatfmt=".1f",
         )
     if len(score_set.scores) < 2:
         rep.notes.append("probability of improvement: needs two or more backbones; skipped")
@@ -390,23 +416,32 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
             floatfmt=".3f",
         )
         rep.figure(
-            figures.improvement_probabilities(probs, cis),
+            figures.improvement_probabilities(probs, cis, n_runs, reps),
             "backbones_improvement_probability",
             "Backbones: probability of improvement",
         )
-    taus = np.linspace(0.0, 1.0, PROFILE_TAUS)
+    taus = np.linspace(0.0, 100.0, PROFILE_TAUS)
     profiles, pcis = aggregate.performance_profiles(score_set.scores, taus, reps, seed)
     rep.figure(
-        figures.performance_profiles(profiles, pcis, taus),
+        figures.performance_profiles(profiles, pcis, taus, n_runs, reps),
         "backbones_performance_profile",
         "Backbones: performance profiles of final success (95 % bands)",
     )
 
 
+_PCT_COLUMNS: dict[str, str] = {
+    "group": "backbone",
+    "estimate": "estimate_pct",
+    "ci_low": "ci_low_pct",
+    "ci_high": "ci_high_pct",
+}
+"""The rliable aggregate columns as the report's tables name them (success in percent)."""
+
+
 def _report_md(rep: _Report) -> str:
     notes = "\n".join(f"- {n}" for n in rep.notes) or "- none"
     body = "\n".join(rep.sections)
-    return f"# Report\n\n_{rep.footer}_\n\n## Notes (what was skipped)\n\n{notes}\n\n{body}\n_{rep.footer}_\n"
+    return f"# Report\n\n_{rep.footer}_\n\n## Notes (what was skipped or flagged)\n\n{notes}\n\n{body}\n_{rep.footer}_\n"
 
 
 def _provenance_md(
@@ -430,7 +465,8 @@ def _provenance_md(
         "",
     ]
     lines += [
-        f"- {r.run} ({r.experiment} / {r.stage} / {r.condition} / {r.backbone} / seed {r.seed})"
+        f"- {r.run} ({r.experiment} / {r.stage} / {r.condition} / {r.backbone} / seed {r.seed}, "
+        f"group {r.group})"
         for r in table.runs.itertuples()
     ]
     lines += ["", "## Outputs", ""]

@@ -2,6 +2,8 @@
 
 Percentiles use numpy's default linear interpolation (``np.percentile``), the same as pandas'
 ``quantile``: the 25-75 band of ``[100, 200, 300, 400]`` is ``[175, 325]`` around a median 250.
+Success is in percent in every output. An interval over seeds needs two seeds: where ``n`` is 1
+its bounds are NaN (:data:`NO_INTERVAL` in the Markdown tables), never a zero-width interval.
 """
 
 from __future__ import annotations
@@ -19,13 +21,19 @@ SUCCESS_METRIC: str = "success_rate"
 DEFAULT_THRESHOLD: float = 0.9
 """Success rate that defines sample complexity (the paper's 90 %)."""
 
+NO_INTERVAL: str = "n = 1: no interval"
+"""What a table or figure shows in place of an interval over one seed."""
+
 SCRATCH: str = "scratch"
 """The ``condition`` tag of the from-scratch baseline that ratios are taken against."""
 
 PANEL: tuple[str, ...] = ("experiment", "stage", "backbone", "target")
-"""Columns identifying one transfer panel; ``condition`` and ``seed`` vary inside it."""
+"""Columns identifying one transfer panel; ``condition``, ``variant`` and ``seed`` vary inside it."""
 
-CURVE_COLUMNS: tuple[str, ...] = (*PANEL, "condition", "seed", "run", "step", "value")
+GROUP: tuple[str, ...] = (*PANEL, "condition", "variant")
+"""Columns identifying one group of seeds in a panel (:mod:`analysis.load`)."""
+
+CURVE_COLUMNS: tuple[str, ...] = (*GROUP, "seed", "run", "step", "value")
 """Columns of :func:`target_curves` and :func:`align_curves`."""
 
 
@@ -35,7 +43,7 @@ def target_curves(table: RunTable, metric: str = SUCCESS_METRIC) -> pd.DataFrame
     if runs.empty or table.metrics.empty:
         return pd.DataFrame(columns=list(CURVE_COLUMNS))
     m = table.metrics[table.metrics["metric"] == metric]
-    m = m.merge(runs[["run", *PANEL, "condition", "seed"]], on="run", how="inner")
+    m = m.merge(runs[["run", *GROUP, "seed"]], on="run", how="inner")
     m = m[m["morphology"].astype(str) == m["target"].astype(str)]
     out = m[list(CURVE_COLUMNS[:-2])].copy()
     out["step"] = m["step"].astype(np.int64)
@@ -69,21 +77,30 @@ def align_curves(curves: pd.DataFrame, group: Sequence[str] = PANEL) -> pd.DataF
     return pd.concat(pieces, ignore_index=True)
 
 
+def no_interval(frame: pd.DataFrame, columns: Sequence[str], n: str = "n") -> pd.DataFrame:
+    """``frame`` with ``columns`` NaN in the rows where ``n`` is 1 (no interval over one seed)."""
+    out = frame.copy()
+    if not out.empty:
+        out[list(columns)] = out[list(columns)].astype(float)
+        out.loc[out[n] == 1, list(columns)] = np.nan
+    return out
+
+
 def quantile_curves(aligned: pd.DataFrame) -> pd.DataFrame:
-    """Median and 25/75 percentiles over seeds per panel, condition and step."""
-    cols = [*PANEL, "condition", "step"]
+    """Median and 25/75 percentiles of success (%) over seeds per group and step."""
+    cols = [*GROUP, "step"]
     if aligned.empty:
-        return pd.DataFrame(columns=[*cols, "n", "median", "q25", "q75"])
-    g = aligned.groupby(cols, dropna=False)["value"]
+        return pd.DataFrame(columns=[*cols, "n", "median_pct", "q25_pct", "q75_pct"])
+    g = (100.0 * aligned["value"]).groupby([aligned[c] for c in cols], dropna=False)
     out = pd.DataFrame(
         {
             "n": g.size(),
-            "median": g.median(),
-            "q25": g.quantile(0.25),
-            "q75": g.quantile(0.75),
+            "median_pct": g.median(),
+            "q25_pct": g.quantile(0.25),
+            "q75_pct": g.quantile(0.75),
         }
     ).reset_index()
-    return out
+    return no_interval(out, ["q25_pct", "q75_pct"])
 
 
 def steps_to_threshold(
@@ -111,9 +128,10 @@ def sample_complexity(
     """Steps to ``threshold`` per run; runs that never got there count as their total steps.
 
     Returns:
-        Columns ``PANEL + condition, seed, run, steps, reached``.
+        Columns ``GROUP + seed, run, steps, reached, budget`` (``budget``: what a run that
+        never got there counts as, its total steps).
     """
-    cols = [*PANEL, "condition", "seed", "run", "steps", "reached"]
+    cols = [*GROUP, "seed", "run", "steps", "reached", "budget"]
     if curves.empty:
         return pd.DataFrame(columns=cols)
     total = table.runs.set_index("run")["total_steps"]
@@ -127,10 +145,11 @@ def sample_complexity(
         first = r.iloc[0]
         rows.append(
             {
-                **{c: first[c] for c in (*PANEL, "condition", "seed")},
+                **{c: first[c] for c in (*GROUP, "seed")},
                 "run": run,
                 "steps": steps,
                 "reached": reached,
+                "budget": float(censor),
             }
         )
     return pd.DataFrame(rows, columns=cols)
@@ -144,19 +163,21 @@ def iqr_summary(values: Sequence[float]) -> tuple[float, float, float]:
 
 
 def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
-    """Median and IQR of steps-to-threshold per panel and condition, and the ratio to scratch.
+    """Median and IQR of steps-to-threshold per group of seeds, and the ratio to scratch.
 
-    ``ratio_to_scratch`` is the condition's median over the ``scratch`` median of the same panel;
+    ``ratio_to_scratch`` is the group's median over the ``scratch`` median of the same panel (the
+    scratch group of the same ``variant``, or the panel's one scratch group);
     ``improvement_pct = 100 * (1 - ratio)`` (the paper's "about 35 %") and
     ``reduction_factor = 1 / ratio`` (its "nearly a factor of 10"). A median is exact only when
     more than half of the runs reached the threshold (censored runs are the longest); otherwise
     ``median_censored`` is true, the median is a lower bound, and the ratios involving it are NaN.
+    ``q25`` and ``q75`` are NaN for a group of one seed.
     """
     cols = [
-        *PANEL,
-        "condition",
+        *GROUP,
         "n",
         "n_reached",
+        "budget",
         "median",
         "q25",
         "q75",
@@ -168,13 +189,14 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
     if per_run.empty:
         return pd.DataFrame(columns=cols)
     rows = []
-    for key, g in per_run.groupby([*PANEL, "condition"], dropna=False, sort=True):
+    for key, g in per_run.groupby(list(GROUP), dropna=False, sort=True):
         med, q25, q75 = iqr_summary(g["steps"])
         rows.append(
             {
-                **dict(zip([*PANEL, "condition"], key, strict=True)),
+                **dict(zip(GROUP, key, strict=True)),
                 "n": len(g),
                 "n_reached": int(g["reached"].sum()),
+                "budget": float(g["budget"].max()),
                 "median": med,
                 "q25": q25,
                 "q75": q75,
@@ -183,21 +205,37 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
         )
     out = pd.DataFrame(rows)
     exact = out["median"].where(~out["median_censored"].astype(bool))
-    scratch = exact[out["condition"] == SCRATCH]
-    scratch.index = pd.MultiIndex.from_frame(out.loc[scratch.index, list(PANEL)])
-    base = [scratch.get(tuple(r[c] for c in PANEL), np.nan) for _, r in out.iterrows()]
+    base = [_scratch_median(out, exact, r) for _, r in out.iterrows()]
     out["ratio_to_scratch"] = exact / np.asarray(base, dtype=float)
     out["improvement_pct"] = 100.0 * (1.0 - out["ratio_to_scratch"])
     out["reduction_factor"] = 1.0 / out["ratio_to_scratch"]
-    return out[cols]
+    return no_interval(out[cols], ["q25", "q75"])
 
 
-FINAL_KEYS: tuple[str, ...] = ("experiment", "stage", "backbone", "condition", "morphology")
+def _scratch_median(summary: pd.DataFrame, exact: pd.Series, row: pd.Series) -> float:
+    """The exact median of ``row``'s scratch group: same panel and variant, else the panel's
+    only scratch group; NaN when there is none (or several to choose from)."""
+    same_panel = np.logical_and.reduce([summary[c] == row[c] for c in PANEL])
+    scratch = summary[same_panel & (summary["condition"] == SCRATCH)]
+    pick = scratch[scratch["variant"] == row["variant"]]
+    if pick.empty and len(scratch) == 1:
+        pick = scratch
+    return float(exact[pick.index[0]]) if len(pick) == 1 else float("nan")
+
+
+FINAL_KEYS: tuple[str, ...] = (
+    "experiment",
+    "stage",
+    "backbone",
+    "condition",
+    "variant",
+    "morphology",
+)
 """Columns identifying one cell of the final-success tables."""
 
 
 def final_success(table: RunTable) -> pd.DataFrame:
-    """Final success (``eval.csv``) over seeds, in percent, per experiment/stage/backbone/condition/morphology."""
+    """Final success (``eval.csv``) over seeds, in percent, per group of seeds and morphology."""
     cols = [*FINAL_KEYS, "n", "mean_pct", "median_pct", "q25_pct", "q75_pct"]
     if table.evals.empty or table.runs.empty:
         return pd.DataFrame(columns=cols)
@@ -213,12 +251,31 @@ def final_success(table: RunTable) -> pd.DataFrame:
             "q75_pct": g.quantile(0.75),
         }
     ).reset_index()
-    return out[cols]
+    return no_interval(out[cols], ["q25_pct", "q75_pct"])
+
+
+def mean_over_environments(table: RunTable, experiment: str, stage: str) -> pd.DataFrame:
+    """Per run of ``experiment`` / ``stage``: its final success (%) averaged over the
+    morphologies its ``eval.csv`` has (columns ``run, backbone, condition, variant, seed,
+    mean_pct, n_envs``)."""
+    cols = ["run", "backbone", "condition", "variant", "seed"]
+    if table.evals.empty or table.runs.empty:
+        return pd.DataFrame(columns=[*cols, "mean_pct", "n_envs"])
+    ev = table.with_runs(table.evals)
+    ev = ev[(ev["experiment"] == experiment) & (ev["stage"] == stage)]
+    g = (100.0 * ev["success_rate"].astype(float)).groupby(
+        [ev[c] for c in cols], dropna=False, sort=True
+    )
+    return pd.DataFrame({"mean_pct": g.mean(), "n_envs": g.size()}).reset_index()
 
 
 def success_pivot(final: pd.DataFrame, value: str = "mean_pct") -> pd.DataFrame:
-    """Conditions x morphologies of one (experiment, stage, backbone) slice of :func:`final_success`."""
+    """Models x morphologies of one (experiment, stage, backbone) slice of :func:`final_success`.
+
+    A model is its condition, with its variant in brackets where its cell has several groups.
+    """
     order = list(dict.fromkeys(final["morphology"]))
+    final = final.assign(condition=model_names(final))
     pivot = final.pivot_table(
         index="condition", columns="morphology", values=value, aggfunc="first"
     )
@@ -235,3 +292,12 @@ def _natural(labels: Sequence[str]) -> list[str]:
         return (1, 0, label)
 
     return sorted(labels, key=key)
+
+
+def model_names(frame: pd.DataFrame, join: str = " ") -> pd.Series:
+    """``condition``, or ``condition [variant]`` where the row has a variant (``join`` between)."""
+    condition = frame["condition"].astype(str)
+    if "variant" not in frame.columns:
+        return condition
+    variant = frame["variant"].fillna("").astype(str)
+    return condition.where(variant == "", condition + join + "[" + variant + "]")

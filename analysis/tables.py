@@ -67,6 +67,7 @@ COMPARISON_COLUMNS: tuple[str, ...] = (
     "metric",
     "paper",
     "backbone",
+    "variant",
     "ours",
     "ours_q25",
     "ours_q75",
@@ -94,7 +95,8 @@ def canonical_env(name: object) -> object:
 def paper_comparison(
     paper: pd.DataFrame, final: pd.DataFrame, sample: pd.DataFrame
 ) -> pd.DataFrame:
-    """Each paper number beside ours, one row per backbone that ran it (ours empty if none did).
+    """Each paper number beside ours, one row per group of seeds that ran it (``n`` 0 and ours
+    empty if none did; :func:`not_run` leaves those out).
 
     Args:
         paper: :func:`load_paper_results`.
@@ -125,6 +127,7 @@ def paper_comparison(
             ours = [
                 {
                     "backbone": r["backbone"],
+                    "variant": r.get("variant", ""),
                     "ours": r["mean_pct"],
                     "ours_q25": r["q25_pct"],
                     "ours_q75": r["q75_pct"],
@@ -142,6 +145,7 @@ def paper_comparison(
             ours = [
                 {
                     "backbone": r["backbone"],
+                    "variant": r.get("variant", ""),
                     "ours": r[SC_METRICS[p["metric"]]],
                     "ours_q25": np.nan,
                     "ours_q75": np.nan,
@@ -151,25 +155,148 @@ def paper_comparison(
             ]
         if not ours:
             ours = [
-                {"backbone": "", "ours": np.nan, "ours_q25": np.nan, "ours_q75": np.nan, "n": 0}
+                {
+                    "backbone": "",
+                    "variant": "",
+                    "ours": np.nan,
+                    "ours_q25": np.nan,
+                    "ours_q75": np.nan,
+                    "n": 0,
+                }
             ]
         rows += [{**base, **o} for o in ours]
     return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
 
 
-def to_markdown(frame: pd.DataFrame, title: str, footer: str, floatfmt: str = ".1f") -> str:
-    """A Markdown section: a heading, the table (``pandas.to_markdown``), the footer line."""
-    body = frame.to_markdown(index=False, floatfmt=floatfmt) if not frame.empty else "_(no rows)_"
+GROUP_COLUMNS: tuple[str, ...] = (
+    "group",
+    "experiment",
+    "stage",
+    "condition",
+    "variant",
+    "backbone",
+    "target",
+    "total_steps",
+    "n",
+    "seeds",
+)
+"""Columns of :func:`seed_groups`."""
+
+
+def seed_groups(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per group of seeds of :attr:`analysis.load.RunTable.runs`: its cell, its variant,
+    how many seeds it pools and which."""
+    if runs.empty:
+        return pd.DataFrame(columns=list(GROUP_COLUMNS))
+    rows = []
+    for group, g in runs.groupby("group", sort=False):
+        first = g.iloc[0]
+        rows.append(
+            {
+                **{c: first[c] for c in GROUP_COLUMNS[1:-2]},
+                "group": group,
+                "n": len(g),
+                "seeds": ", ".join(str(s) for s in sorted(g["seed"])),
+            }
+        )
+    out = pd.DataFrame(rows, columns=list(GROUP_COLUMNS))
+    return out.sort_values(["experiment", "stage", "backbone", "condition", "variant"]).reset_index(
+        drop=True
+    )
+
+
+def not_run(comparison: pd.DataFrame) -> tuple[pd.DataFrame, str]:
+    """The rows of :func:`paper_comparison` that have ours, and one line naming what was not run.
+
+    A paper number with no matching run (``n`` 0) is left out of the table; the line lists the
+    experiments none of whose numbers ran (``c_sample_complexity (all 3 numbers)``), then the
+    (experiment, stage, condition) cells of the others (``... / train-4 (2 numbers)``). Empty
+    when every number has ours.
+    """
+    ran = comparison["n"].fillna(0).astype(int) > 0
+    missing = comparison[~ran]
+    parts = []
+    for exp, g in missing.groupby("experiment", sort=True):
+        if not ran[comparison["experiment"] == exp].any():
+            parts.append(f"{exp} (all {len(g)} numbers)")
+            continue
+        for (stage, condition), c in g.groupby(["stage", "condition"], sort=True):
+            count = f"{len(c)} number{'s' if len(c) > 1 else ''}"
+            parts.append(f"{exp} / {stage} / {condition} ({count})")
+    line = "Not run (the paper's numbers without a matching run): " + "; ".join(parts) + "."
+    return comparison[ran].reset_index(drop=True), line if parts else ""
+
+
+INTERVAL_COLUMNS: tuple[str, ...] = (
+    "q25",
+    "q75",
+    "q25_pct",
+    "q75_pct",
+    "ours_q25",
+    "ours_q75",
+    "ci_low",
+    "ci_high",
+    "ci_low_pct",
+    "ci_high_pct",
+)
+"""Bounds of intervals over seeds: shown as :data:`analysis.stats.NO_INTERVAL` in Markdown where
+a count column (:data:`COUNT_COLUMNS`) of the row is 1."""
+
+COUNT_COLUMNS: tuple[str, ...] = ("n", "n_runs", "n_x", "n_y")
+"""Columns that count the seeds (runs) behind a row."""
+
+
+def show_no_interval(frame: pd.DataFrame, floatfmt: str = ".1f") -> pd.DataFrame:
+    """``frame`` for display: the NaN interval bounds of rows over one seed read
+    :data:`analysis.stats.NO_INTERVAL` (the other numbers of those columns formatted with
+    ``floatfmt``)."""
+    from analysis.stats import NO_INTERVAL
+
+    counts = [c for c in COUNT_COLUMNS if c in frame.columns]
+    bounds = [c for c in INTERVAL_COLUMNS if c in frame.columns]
+    if frame.empty or not counts or not bounds:
+        return frame
+    one = np.logical_or.reduce([pd.to_numeric(frame[c], errors="coerce") == 1 for c in counts])
+    out = frame.copy()
+    for col in bounds:
+        values = pd.to_numeric(frame[col], errors="coerce")
+        blank = one & values.isna()
+        if not blank.any():
+            continue
+        out[col] = [
+            NO_INTERVAL if b else ("nan" if pd.isna(v) else format(v, floatfmt))
+            for v, b in zip(values, blank, strict=True)
+        ]
+    return out
+
+
+def to_markdown(
+    frame: pd.DataFrame, title: str, footer: str, floatfmt: str = ".1f", note: str = ""
+) -> str:
+    """A Markdown section: a heading, the table (``pandas.to_markdown``), ``note``, the footer.
+
+    Interval bounds of a row over one seed read :data:`analysis.stats.NO_INTERVAL`.
+    """
+    shown = show_no_interval(frame, floatfmt)
+    body = shown.to_markdown(index=False, floatfmt=floatfmt) if not frame.empty else "_(no rows)_"
+    if note:
+        body += f"\n\n{note}"
     return f"## {title}\n\n{body}\n\n_{footer}_\n"
 
 
 def write_table(
-    frame: pd.DataFrame, out_dir: Path, stem: str, title: str, footer: str, floatfmt: str = ".1f"
+    frame: pd.DataFrame,
+    out_dir: Path,
+    stem: str,
+    title: str,
+    footer: str,
+    floatfmt: str = ".1f",
+    note: str = "",
 ) -> list[Path]:
-    """Write ``stem.csv`` and ``stem.md`` (with the footer line) under ``out_dir``."""
+    """Write ``stem.csv`` and ``stem.md`` (with ``note`` and the footer line) under ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / f"{stem}.csv"
     md_path = out_dir / f"{stem}.md"
     frame.to_csv(csv_path, index=False)
-    md_path.write_text(to_markdown(frame, title, footer, floatfmt))
+    md_path.write_text(to_markdown(frame, title, footer, floatfmt, note))
     return [csv_path, md_path]
