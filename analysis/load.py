@@ -63,6 +63,16 @@ RUN_COLUMNS: tuple[str, ...] = (
 SEED_FIELDS: tuple[str, ...] = ("seed",)
 """:class:`morph.config.TrainConfig` fields that vary between the seeds of one group."""
 
+LOGGING_FIELDS: tuple[str, ...] = (
+    "tensorboard",
+    "wandb",
+    "log_every",
+    "checkpoint_every",
+    "save_buffer",
+)
+""":class:`morph.config.TrainConfig` fields that change what a run records, never what it learns
+(a resume is exact whatever the checkpoint schedule), so they do not split a group."""
+
 SEED_TAGS: tuple[str, ...] = ("seed",)
 """Tags that vary between the seeds of one group (a sweep tags every run with its seed)."""
 
@@ -150,13 +160,14 @@ def group_key(config: Mapping[str, Any], init_group: str | None = None) -> dict[
     """What must match for two runs to be seeds of one group.
 
     Every :class:`morph.config.TrainConfig` field of ``config`` (its default where the file
-    lacks it or holds null) except :data:`SEED_FIELDS`, with :data:`SEED_TAGS` left out of ``tags``. A fine-tune
+    lacks it or holds null) except :data:`SEED_FIELDS` and :data:`LOGGING_FIELDS`, with
+    :data:`SEED_TAGS` left out of ``tags``. A fine-tune
     names its own seed's checkpoint in ``init_from``, so ``init_from`` is replaced by
     ``init_group``, the group of the run that wrote that checkpoint, when it is known.
     """
     key: dict[str, Any] = {}
     for f in dataclasses.fields(TrainConfig):
-        if f.name in SEED_FIELDS:
+        if f.name in SEED_FIELDS or f.name in LOGGING_FIELDS:
             continue
         value = config.get(f.name)
         value = _TRAIN_DEFAULTS[f.name] if value is None else _plain(value)

@@ -110,3 +110,9 @@ def test_a_seed_twice_in_one_group_is_flagged_and_counted_once(tmp_path: Path, m
     assert (
         "kept d/train/gru-dr-s0-aaaa (the first by path), left out d/train/gru-dr-s0-bbbb" in report
     )
+
+
+def test_what_only_changes_the_records_does_not_split_a_group(tmp_path: Path, make_run) -> None:
+    _evals_run(make_run, tmp_path, 0, 0.2, config={"tensorboard": True, "checkpoint_every": 500})
+    _evals_run(make_run, tmp_path, 1, 0.4, config={"tensorboard": False, "log_every": 50})
+    assert load_runs(tmp_path).runs["group"].nunique() == 1
