@@ -32,10 +32,9 @@ class TrainConfig:
         preset: the backbone's named preset (``default``, ``tiny``, ``paper`` for gru).
         envs: training morphologies: spec strings, or one sampler spec.
         eval_envs: morphologies evaluated periodically and at the end.
-        total_steps: environment steps summed over all arms. The default, 60k, is the main job's
-            15-30 min budget: the gru default preset trains at 35-41 env steps/s on one core of
-            the 2-core build machine (``python -m morph.bench train``, with and without its
-            LayerNorm critics), so 60k take 25-29 min, plus the evaluations.
+        total_steps: environment steps summed over all arms. The default, 60k, sizes the main
+            job for a laptop's half hour (measured times: ``docs/benchmarks.md``, "The default
+            job's wall time").
         seed: seed of everything (envs, networks, buffer sampling, exploration).
         num_envs: arms stepped together (K); 0 means two per training morphology.
         log_every: env steps between two rows of training metrics (losses, alpha, returns).
