@@ -26,7 +26,7 @@ from morph.checkpoint import load_checkpoint
 from morph.cli import HelpFormatter
 from morph.config import split_specs
 from morph.evaluation import Policy, evaluate_policy, format_markdown, format_table, scripted_policy
-from morph.export import POLICY_FORMAT, load_policy
+from morph.export import POLICY_FORMAT, policy_from_payload
 from morph.layout import VecObs
 from morph.morphology import MAX_LINKS, Morphology, parse_env_list
 from morph.run_dir import CHECKPOINT_FILE, write_eval_csv
@@ -89,7 +89,7 @@ def _policy(source: Path, device: str, arms: list[Morphology]) -> tuple[Policy, 
     data = load_checkpoint(path)
     if data.get("kind") == POLICY_FORMAT:
         backbone, n_max = data["backbone"], int(data["spec"]["n_max"])
-        policy: Policy = load_policy(path, device=device)
+        policy: Policy = policy_from_payload(data, device=device)
     else:
         agent = SACAgent.from_state_dict(data["agent"], device=device)
         backbone, n_max = agent.backbone_name, agent.spec.n_max

@@ -107,6 +107,13 @@ def load_policy(path: str | Path, device: str = "cpu", *, radians: bool = False)
     data = load_checkpoint(p)
     if data.get("kind") != POLICY_FORMAT:
         data = policy_payload(data, str(p))
+    return policy_from_payload(data, device, radians=radians)
+
+
+def policy_from_payload(
+    data: dict[str, Any], device: str = "cpu", *, radians: bool = False
+) -> Policy:
+    """:func:`load_policy` on a policy file's content already loaded (see :func:`policy_payload`)."""
     backbone = get_backbone(data["backbone"])
     config_cls = type(backbone.presets["default"])
     names = {f.name for f in dataclasses.fields(config_cls)}

@@ -222,8 +222,9 @@ class Hindsight:
             stored_next: ``s'`` of each transition (the final observation where ``done``).
             done: ``[K]`` terminated or truncated.
             next_obs: the observations after auto-reset (first ones where ``done``).
-            morphologies: each arm's morphology after auto-reset.
-            groups: their temperature groups.
+            morphologies: each arm's morphology after auto-reset (read only where ``done``; may
+                be empty when no episode ended).
+            groups: their temperature groups (likewise).
         """
         out = []
         for i, record in enumerate(self.records):

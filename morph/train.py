@@ -47,7 +47,7 @@ from morph.envs import MultiMorphologyVectorEnv
 from morph.evaluation import EvalResult, evaluate_policy, format_table
 from morph.her import Hindsight
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
-from morph.morphology import THETA_MAX
+from morph.morphology import THETA_MAX, Morphology
 from morph.nstep import NStepQueues
 from morph.progress import TrainingProgress
 from morph.run_dir import (
@@ -543,8 +543,11 @@ class Trainer:
         """Record the step for hindsight relabelling and store the relabelled copies of the
         episodes it ended."""
         assert self.hindsight is not None
-        arms = list(self.env.morphologies)  # after auto-reset: the arms of the next episodes
-        groups = [self.layout.group_of(m) for m in arms]
+        arms: list[Morphology] = []
+        groups: list[int] = []
+        if done.any():  # the arms of the next episodes, after auto-reset (read only when needed)
+            arms = list(self.env.morphologies)
+            groups = [self.layout.group_of(m) for m in arms]
         for r in self.hindsight.step(actions, stored_next, done, next_obs, arms, groups):
             # relabelled transitions are one-step ones, also with sac.n_step > 1
             one_step = (

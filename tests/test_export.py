@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
@@ -108,3 +109,28 @@ def test_import_morph_is_light() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "module 'morph' has no attribute 'no_such_thing'"
+
+
+def test_evaluate_reads_policy_files_and_the_scripted_controller(tmp_path: Path, capsys) -> None:
+    from morph import evaluate
+
+    run = tmp_path / "run"
+    assert train.main([*TINY, "--backbone", "gru", "--envs", "env4", "--eval-envs", "env4",
+                       "--total-steps", "100", "--run-dir", str(run)]) == 0  # fmt: skip
+    policy = tmp_path / "policy.pt"
+    assert export.main([str(run), "--out", str(policy)]) == 0
+    common = ["--envs", "env4,1-1", "--episodes", "3"]
+    assert evaluate.main([str(run), *common, "--out", str(tmp_path / "a.csv")]) == 0
+    md = tmp_path / "b.md"
+    assert evaluate.main([str(policy), *common, "--out", str(tmp_path / "b.csv"),
+                          "--markdown", str(md)]) == 0  # fmt: skip
+    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+    text = md.read_text()
+    assert "| `env4` | 3 |" in text and f"Command: `python -m morph.evaluate {policy}" in text
+    assert evaluate.main(["scripted", "--envs", "env4", "--episodes", "2"]) == 2  # needs --out
+    assert "give --out" in capsys.readouterr().err
+    out = tmp_path / "s.csv"
+    assert evaluate.main(["scripted", "--envs", "env4", "--episodes", "2", "--out", str(out)]) == 0
+    with out.open(newline="") as f:
+        (row,) = list(csv.DictReader(f))
+    assert float(row["success_rate"]) == 1.0  # the controller reaches both goals

@@ -256,11 +256,27 @@ class SACAgent:
             self.target_critics[0](batch.next_tokens, batch.mask, batch.next_globals, nxt.action),
             self.target_critics[1](batch.next_tokens, batch.mask, batch.next_globals, nxt.action),
         )  # [B]
-        soft_v = q_next - alpha * nxt.log_prob  # [B]
-        not_done = (~batch.terminated).to(soft_v.dtype)  # [B]; truncation still bootstraps
-        if batch.discount is not None:  # m-step transitions: r is the m-step return
+        return self._bootstrapped(batch, q_next - alpha * nxt.log_prob)  # [B]
+
+    def _bootstrapped(self, batch: Batch, soft_v: torch.Tensor) -> torch.Tensor:
+        """``y = r + discount * (1 - terminated) * soft_v [B]``: a time limit (``truncated``)
+        still bootstraps; ``discount`` is ``gamma``, or the batch's ``gamma ** m`` for m-step
+        transitions (whose ``r`` is the m-step return)."""
+        not_done = (~batch.terminated).to(soft_v.dtype)  # [B]
+        if batch.discount is not None:
             return batch.reward + batch.discount * not_done * soft_v  # [B]
         return batch.reward + self.config.gamma * not_done * soft_v  # [B]
+
+    def _regression(
+        self, q1: torch.Tensor, q2: torch.Tensor, y: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(L(q1, y) + L(q2, y), mean Q)`` with ``L`` the configured MSE or Huber loss."""
+        if self.config.critic_loss == "huber":
+            delta = self.config.huber_delta
+            loss = F.huber_loss(q1, y, delta=delta) + F.huber_loss(q2, y, delta=delta)
+        else:
+            loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
+        return loss, 0.5 * (q1.detach().mean() + q2.detach().mean())
 
     def _critic_terms(
         self, batch: Batch, noise: torch.Tensor, alpha: torch.Tensor
@@ -270,12 +286,7 @@ class SACAgent:
         actions = torch.where(batch.mask, batch.actions, batch.actions.new_zeros(()))  # [B, N]
         q1 = self.critics[0](batch.tokens, batch.mask, batch.globals, actions)  # [B]
         q2 = self.critics[1](batch.tokens, batch.mask, batch.globals, actions)  # [B]
-        if self.config.critic_loss == "huber":
-            delta = self.config.huber_delta
-            loss = F.huber_loss(q1, y, delta=delta) + F.huber_loss(q2, y, delta=delta)
-        else:
-            loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
-        return loss, 0.5 * (q1.detach().mean() + q2.detach().mean())
+        return self._regression(q1, q2, y)
 
     def _crossq_critic_terms(
         self, batch: Batch, noise: torch.Tensor, alpha: torch.Tensor
@@ -298,16 +309,8 @@ class SACAgent:
         finally:
             self.critics.eval()
         with torch.no_grad():
-            soft_v = torch.minimum(q1_next, q2_next) - alpha * nxt.log_prob  # [B]
-            not_done = (~batch.terminated).to(soft_v.dtype)  # [B]
-            discount = self.config.gamma if batch.discount is None else batch.discount
-            y = batch.reward + discount * not_done * soft_v  # [B]
-        if self.config.critic_loss == "huber":
-            delta = self.config.huber_delta
-            loss = F.huber_loss(q1, y, delta=delta) + F.huber_loss(q2, y, delta=delta)
-        else:
-            loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
-        return loss, 0.5 * (q1.detach().mean() + q2.detach().mean())
+            y = self._bootstrapped(batch, torch.minimum(q1_next, q2_next) - alpha * nxt.log_prob)
+        return self._regression(q1, q2, y)
 
     def _actor_terms(
         self, batch: Batch, noise: torch.Tensor, alpha: torch.Tensor
