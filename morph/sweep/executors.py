@@ -16,7 +16,14 @@ from morph.sweep.jobs import Job, JobResult, run_job
 
 
 class Executor(Protocol):
-    """Runs jobs concurrently."""
+    """Runs jobs concurrently.
+
+    ``slots`` is how many jobs it runs at once, or ``None`` when it schedules a queue of its own
+    (a Ray cluster); the scheduler submits at most ``slots`` jobs at a time, so it, not the
+    executor's queue, decides which due run starts next.
+    """
+
+    slots: int | None
 
     def submit(self, job: Job) -> None:
         """Queue ``job``; it starts when the executor has room."""
@@ -47,6 +54,7 @@ class LocalExecutor:
         if workers < 1:
             raise ValueError(f"workers must be >= 1; got {workers}")
         self.workers = workers
+        self.slots: int | None = workers
         self._pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="sweep")
         self._futures: dict[cf.Future[JobResult], str] = {}
 
@@ -98,6 +106,8 @@ class RayExecutor:
                 "the ray executor needs Ray: pip install 'ray[default]>=2.9' (or the 'ray' extra)"
             ) from err
         self._ray = ray
+        # a cluster's size is not known here, so Ray queues; a local Ray has ``cpus`` slots
+        self.slots: int | None = None
         if address is not None:
             ray.init(address=address, **ray_init_kwargs)
         else:
@@ -106,6 +116,7 @@ class RayExecutor:
                 raise ValueError(f"workers must be >= 1; got {cpus}")
             kwargs = {"include_dashboard": False, **ray_init_kwargs}
             ray.init(num_cpus=cpus, **kwargs)
+            self.slots = cpus
         self._remote = ray.remote(run_job)
         self._refs: dict[Any, str] = {}
 

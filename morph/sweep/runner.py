@@ -11,9 +11,13 @@ Planning (:func:`plan`), for each run in dependency order:
 The plan is a snapshot; each job checks again under the run's lock (:func:`morph.sweep.jobs.run_job`),
 so two sweeps started on one root at once never work on one run together.
 
-Running (:func:`run_sweep`): a due run starts as soon as its dependency is ``done`` (so a
+Running (:func:`run_sweep`): a due run becomes ready as soon as its dependency is ``done`` (so a
 fine-tune can start while other pretraining runs are still going); a run whose dependency failed,
-or was itself skipped, becomes ``skipped-dependency-failed``. Every change is written to the
+or was itself skipped, becomes ``skipped-dependency-failed``. When the executor has a free slot,
+the ready run that comes first in :func:`priority` starts: replicate-major (the lowest seed first),
+then the later stage, then an interrupted run before a fresh one, then sweep order. A sweep cut
+short therefore leaves whole seeds (pretraining, its fine-tunes and their scratch baseline) rather
+than every pretraining and no fine-tune. Every change is written to the
 index at once, so a killed sweep leaves an index that is true up to the kill.
 """
 
@@ -117,6 +121,28 @@ def plan(sweep: Sweep, root: str | Path, *, retry_failed: bool = False) -> list[
     return planned
 
 
+def priority(planned: Sequence[PlannedRun]) -> dict[str, tuple[int, int, int, int]]:
+    """Each run's start order among ready runs (smaller starts first); see the module docstring.
+
+    Seeds and stages are ranked by their first appearance in sweep order, so a seed that is not an
+    integer and a composite sweep of several experiments rank the same way as a plain grid.
+    """
+    seeds: dict[str, int] = {}
+    stages: dict[tuple[str, str], int] = {}
+    for p in planned:
+        seeds.setdefault(p.spec.tags.get("seed", ""), len(seeds))
+        stages.setdefault((p.spec.experiment, p.spec.stage), len(stages))
+    return {
+        p.spec.run_id: (
+            seeds[p.spec.tags.get("seed", "")],
+            -stages[(p.spec.experiment, p.spec.stage)],
+            0 if p.resume else 1,
+            i,
+        )
+        for i, p in enumerate(planned)
+    }
+
+
 def _job(spec: RunSpec, root: Path, resume: bool, cwd: str) -> Job:
     return Job(
         run_id=spec.run_id,
@@ -174,7 +200,9 @@ def run_sweep(
     """
     root = Path(root).absolute()
     cwd = os.getcwd()
-    planned = {p.spec.run_id: p for p in plan(sweep, root, retry_failed=retry_failed)}
+    planned_runs = plan(sweep, root, retry_failed=retry_failed)
+    planned = {p.spec.run_id: p for p in planned_runs}
+    order = priority(planned_runs)
     records: dict[str, RunRecord] = {rid: replace(p.record) for rid, p in planned.items()}
     for rec in records.values():
         rec.updated_at = rec.updated_at or _now()
@@ -219,24 +247,34 @@ def run_sweep(
         running.add(rid)
         records[rid].note = "running"
 
+    slots = executor.slots
+
     def dispatch() -> None:
-        """Start each waiting run whose dependency is done; skip those whose dependency is not."""
+        """Skip the waiting runs whose dependency will not be done; start ready ones by priority."""
         moved = True
-        while moved:  # a skip can unblock (skip) its own dependents in the next pass
+        while moved:  # a skip or a failed start can skip dependents in the next pass
             moved = False
+            ready = []
             for rid in list(waiting):
                 dep, state = _dependency(planned[rid].spec, records)
                 if state == STATUS_PENDING:
                     continue
+                if state == STATUS_DONE:
+                    ready.append(rid)
+                    continue
                 waiting.remove(rid)
                 moved = True
-                if state == STATUS_DONE:
-                    start(rid)
-                elif state == STATUS_ELSEWHERE:  # left to the process that has its dependency
+                if state == STATUS_ELSEWHERE:  # left to the process that has its dependency
                     note = f"dependency {dep} is in progress elsewhere"
                     finish(rid, STATUS_ELSEWHERE, note=note, error="")
                 else:
                     finish(rid, STATUS_SKIPPED, note=f"dependency {dep} {state}", error="")
+            for rid in sorted(ready, key=order.__getitem__):
+                if slots is not None and len(running) >= slots:
+                    break
+                waiting.remove(rid)
+                moved = True
+                start(rid)
 
     try:
         save()

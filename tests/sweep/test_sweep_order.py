@@ -1,0 +1,82 @@
+"""Which ready run starts next: replicate-major, later stage first, interrupted before fresh."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from test_sweep_run import fake_yaml
+
+from morph.run_dir import CHECKPOINT_FILE
+from morph.sweep import load_sweep, run_sweep
+from morph.sweep.jobs import Job, JobResult
+
+
+class OneSlot:
+    """An executor with ``slots`` slots that 'runs' a job by writing its checkpoint at once."""
+
+    def __init__(self, slots: int | None = 1) -> None:
+        self.slots = slots
+        self.started: list[str] = []
+        self.in_flight: list[Job] = []
+        self.most_at_once = 0
+
+    def submit(self, job: Job) -> None:
+        self.started.append(job.run_id)
+        self.in_flight.append(job)
+        self.most_at_once = max(self.most_at_once, len(self.in_flight))
+
+    def wait_any(self) -> list[JobResult]:
+        job = self.in_flight.pop(0)
+        Path(job.run_dir).mkdir(parents=True, exist_ok=True)
+        Path(job.run_dir, CHECKPOINT_FILE).write_bytes(b"")  # what a fine-tune's start checks
+        return [JobResult(job.run_id, True, 0, 0.0)]
+
+    def close(self) -> None:
+        pass
+
+
+def short(run_id: str) -> str:
+    """'exp/finetune/pretrained-s0-1a2b3c4d' -> 'finetune/pretrained-s0'."""
+    stage, name = run_id.split("/")[1:]
+    return f"{stage}/{name.rsplit('-', 1)[0]}"
+
+
+def test_one_slot_runs_whole_seeds_in_turn(tmp_path: Path) -> None:
+    sweep = load_sweep(fake_yaml(tmp_path, seeds="[0, 1]"))
+    executor = OneSlot()
+    records = run_sweep(sweep, tmp_path / "runs", executor, progress=False)
+    assert {r.status for r in records} == {"done"}
+    assert executor.most_at_once == 1
+    # Seed 0 whole before seed 1; within a seed the later stage goes first once it is ready, so
+    # the scratch baseline runs before the pretraining and the fine-tune right after it.
+    assert [short(r) for r in executor.started] == [
+        "finetune/gru-scratch-s0",
+        "pretrain/gru-scratch-s0",
+        "finetune/gru-pretrained-s0",
+        "finetune/gru-scratch-s1",
+        "pretrain/gru-scratch-s1",
+        "finetune/gru-pretrained-s1",
+    ]
+
+
+def test_an_interrupted_run_goes_before_a_fresh_one_of_its_stage(tmp_path: Path) -> None:
+    sweep = load_sweep(fake_yaml(tmp_path, seeds="[0]"))
+    root = tmp_path / "runs"
+    scratch = next(s for s in sweep.runs if s.stage == "finetune" and "scratch" in s.name)
+    pretrained = next(s for s in sweep.runs if "pretrained" in s.name)
+    pretrain = next(s for s in sweep.runs if s.stage == "pretrain")
+    for spec in (pretrain, pretrained):  # the pretraining finished; its fine-tune was cut short
+        spec.run_dir(root).mkdir(parents=True)
+        (spec.run_dir(root) / CHECKPOINT_FILE).write_bytes(b"")
+    (pretrain.run_dir(root) / "done.json").write_text("{}")
+    executor = OneSlot()
+    run_sweep(sweep, root, executor, progress=False)
+    assert executor.started == [pretrained.run_id, scratch.run_id]
+
+
+def test_an_executor_with_its_own_queue_gets_every_ready_run_at_once(tmp_path: Path) -> None:
+    sweep = load_sweep(fake_yaml(tmp_path, seeds="[0, 1, 2]"))
+    executor = OneSlot(slots=None)
+    run_sweep(sweep, tmp_path / "runs", executor, progress=False)
+    assert executor.most_at_once == 6  # three pretrainings and three scratch runs
+    assert len(executor.started) == 9
