@@ -252,3 +252,36 @@ def test_discounts_are_stored_only_when_asked_for_and_checked():
         with_d.add(obs, zeros[:, None].repeat(2, 1), zeros, obs, no, no, 0, np.array([1.5, 0.5]))
     with pytest.raises(ValueError, match="no field 'discount'"):
         with_d.load_state_dict(plain.state_dict())
+
+
+def test_buffer_write_path_stores_exactly_what_was_added():
+    buf = ReplayBuffer(6, 4, TOKEN_DIM, GLOBAL_DIM, seed=0)
+    rng = np.random.default_rng(0)
+    added = []
+    for start in range(0, 9, 3):  # wraps the ring
+        n = 3  # narrower than n_max: zero-padded
+        obs = VecObs(
+            rng.normal(size=(3, n, TOKEN_DIM)).astype(np.float32),
+            np.array([[True, True, True], [True, False, False], [True, True, False]]),
+            rng.normal(size=(3, GLOBAL_DIM)).astype(np.float32),
+        )
+        actions = rng.uniform(-1, 1, size=(3, n)).astype(np.float32)
+        rewards = np.arange(start, start + 3, dtype=np.float32)
+        buf.add(obs, actions, rewards, obs, np.zeros(3, bool), np.ones(3, bool), [0, 1, 0])
+        added.append((obs, actions, rewards))
+    storage = buf.state_dict()["storage"]
+    # The newest six transitions (ids 3..8) sit in ring order 6, 7, 8, 3, 4, 5.
+    order = [6, 7, 8, 3, 4, 5]
+    assert storage["reward"].tolist() == order
+    for slot, tid in enumerate(order):
+        obs, actions, _ = added[tid // 3]
+        row = tid % 3
+        mask = obs.mask[row]
+        np.testing.assert_array_equal(storage["mask"][slot].numpy(), np.append(mask, False))
+        np.testing.assert_array_equal(storage["tokens"][slot, :3].numpy(), obs.tokens[row])
+        assert not storage["tokens"][slot, 3].any()
+        np.testing.assert_array_equal(
+            storage["actions"][slot, :3].numpy(), np.where(mask, actions[row], 0.0)
+        )
+    assert storage["truncated"].all() and not storage["terminated"].any()
+    assert storage["group"].tolist() == [0, 1, 0, 0, 1, 0]

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import torch
 from torch.profiler import ProfilerActivity, profile
 
-from morph.sac.agent import matmul_precision
+from morph.sac.precision import matmul_precision
 
 GEMM_OPS: dict[str, int] = {"aten::mm": 2, "aten::addmm": 3, "aten::bmm": 2, "aten::baddbmm": 3}
 """Profiler names of the matrix products counted, with the number of tensor operands each takes

@@ -2,14 +2,19 @@
 
 * :mod:`morph.sac.config`: :class:`SACConfig` and the update schedule :func:`updates_due`;
 * :mod:`morph.sac.distributions`: the masked tanh-squashed Gaussian;
+* :mod:`morph.sac.losses`: the SAC losses as pure functions (critic target and loss, CrossQ's,
+  actor, temperature);
+* :mod:`morph.sac.networks`: building the actor and critics, fine-tune freezing;
 * :mod:`morph.sac.alpha`: the entropy temperature strategies;
 * :mod:`morph.sac.polyak`: target-network averaging;
-* :mod:`morph.sac.agent`: :class:`SACAgent` (acting, the update, the fine-tuning modes, state);
+* :mod:`morph.sac.agent`: :class:`SACAgent` (acting, the update's orchestration, state);
+* :mod:`morph.sac.state`: whether a saved state fits an agent, upgrades of old states;
 * :mod:`morph.sac.benchmark`: ``python -m morph.sac.benchmark`` times an update and an act.
 """
 
+from morph.sac import losses
 from morph.sac.agent import FINETUNE_MODES, SACAgent, UpdateStats
-from morph.sac.alpha import Alpha, AutoAlpha, FixedAlpha, make_alpha, target_entropy
+from morph.sac.alpha import Alpha, AutoAlpha, FixedAlpha, make_alpha
 from morph.sac.config import ALPHA_MODES, SACConfig, updates_due
 from morph.sac.distributions import (
     PolicySample,
@@ -17,10 +22,16 @@ from morph.sac.distributions import (
     masked_tanh_gaussian_log_prob,
     sample_masked_tanh_gaussian,
 )
+from morph.sac.losses import ActorTerms, CriticTerms, target_entropy
+from morph.sac.networks import Networks
 from morph.sac.polyak import polyak_update
 
 __all__ = [
     "ALPHA_MODES",
+    "ActorTerms",
+    "CriticTerms",
+    "Networks",
+    "losses",
     "FINETUNE_MODES",
     "Alpha",
     "AutoAlpha",

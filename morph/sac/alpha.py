@@ -34,11 +34,7 @@ import torch
 from torch import nn
 
 from morph.sac.config import SACConfig
-
-
-def target_entropy(n_real: torch.Tensor, per_joint: float) -> torch.Tensor:
-    """Per-sample target entropy ``per_joint * n_real``: ``[B]`` float from ``n_real [B]``."""
-    return n_real.to(torch.get_default_dtype()) * per_joint  # [B]
+from morph.sac.losses import temperature_loss
 
 
 class Alpha(ABC):
@@ -174,13 +170,12 @@ class AutoAlpha(Alpha):
     def loss(
         self, log_prob: torch.Tensor, n_real: torch.Tensor, group: torch.Tensor
     ) -> torch.Tensor:
-        """The temperature loss of the module docstring (differentiable w.r.t. ``log alpha``)."""
+        """:func:`morph.sac.losses.temperature_loss` on this strategy's ``log alpha``."""
         if self.per_group:
             log_alpha = self._table(group)[:, 0]  # [B]
         else:
             log_alpha = self._table.weight[0, 0]  # [] the one shared row
-        target = target_entropy(n_real, self.target_entropy_per_joint).to(log_prob)  # [B]
-        return -(log_alpha * (log_prob + target).detach()).mean()
+        return temperature_loss(log_alpha, log_prob, n_real, self.target_entropy_per_joint)
 
     def set_log_alpha(self, log_alpha: torch.Tensor) -> None:
         values = _checked_log_alpha(log_alpha, self.num_groups)

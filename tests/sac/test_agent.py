@@ -14,7 +14,7 @@ from torch.distributions import Independent, Normal, TransformedDistribution
 from torch.distributions.transforms import TanhTransform
 
 from morph.layout import VecObs
-from morph.sac import SACAgent, SACConfig
+from morph.sac import SACAgent, SACConfig, losses
 from morph.sac.distributions import sample_masked_tanh_gaussian
 
 from .helpers import SPEC, FixedQBackbone, LinkMLPBackbone, make_batch
@@ -150,7 +150,7 @@ def test_critic_loss_gives_exactly_zero_gradient_to_padded_actions(backbone_case
         seen.append(args[3])
 
     hooks = [c.register_forward_pre_hook(grab) for c in agent.critics]
-    loss, _ = agent.critic_loss(batch)
+    loss = agent.critic_loss(batch).loss
     loss.backward()
     for h in hooks:
         h.remove()
@@ -251,7 +251,7 @@ def test_critic_loss_is_the_configured_regression_on_the_target(kind):
     agent = _agent(LinkMLPBackbone, critic_loss=kind, huber_delta=0.5)
     batch = make_batch(MIXED, seed=13)
     state = agent.generator.get_state()
-    loss, _ = agent.critic_loss(batch)
+    loss = agent.critic_loss(batch).loss
     agent.generator.set_state(state)
     y = agent.critic_target(batch)  # [B], the same noise
     expected = 0.0
@@ -330,10 +330,14 @@ def test_the_target_bootstraps_with_the_batch_discount() -> None:
     batch = make_batch([1, 2, 3, 2], seed=4, terminated=[False, True, False, False])
     noise = torch.zeros(4, SPEC.n_max)
     alpha = torch.full((4,), 0.1)
-    one_step = agent._target(batch, noise, alpha)
-    as_gamma = agent._target(batch._replace(discount=torch.full((4,), 0.9)), noise, alpha)
+    one_step = losses.critic_target(agent.nets, batch, noise, alpha, agent.config)
+    as_gamma = losses.critic_target(
+        agent.nets, batch._replace(discount=torch.full((4,), 0.9)), noise, alpha, agent.config
+    )
     torch.testing.assert_close(as_gamma, one_step)
-    squared = agent._target(batch._replace(discount=torch.full((4,), 0.81)), noise, alpha)
+    squared = losses.critic_target(
+        agent.nets, batch._replace(discount=torch.full((4,), 0.81)), noise, alpha, agent.config
+    )
     soft_v = (one_step - batch.reward) / 0.9
     torch.testing.assert_close(squared, batch.reward + 0.81 * soft_v)
     assert squared[1] == batch.reward[1]  # a success is not bootstrapped

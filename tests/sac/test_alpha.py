@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import pytest
 import torch
 
-from morph.sac import SACConfig
-from morph.sac.alpha import AutoAlpha, FixedAlpha, make_alpha, target_entropy
+from morph.sac import SACAgent, SACConfig
+from morph.sac.alpha import AutoAlpha, FixedAlpha, make_alpha
+from morph.sac.losses import target_entropy
+
+from .helpers import SPEC, LinkMLPBackbone
 
 
 def _auto(per_group: bool = False, num_groups: int = 3, lr: float = 0.1) -> AutoAlpha:
@@ -109,3 +113,23 @@ def test_bad_arguments_raise():
         FixedAlpha(0.0)
     with pytest.raises(ValueError, match="num_groups must be an int >= 1"):
         _auto(num_groups=0)
+
+
+def test_shared_alpha_loads_a_state_saved_from_sparse_adam():
+    """Checkpoints written when "auto-shared" used SparseAdam resume with Adam unchanged."""
+    alpha = SACAgent(LinkMLPBackbone, SPEC, seed=0).alpha
+    log_prob, n_real, group = torch.tensor([-5.0, 1.0]), torch.tensor([2, 2]), torch.tensor([0, 0])
+    alpha.update(log_prob, n_real, group)
+    state = copy.deepcopy(alpha.state_dict())
+    old_style = copy.deepcopy(state)
+    for g in old_style["optimizer"]["param_groups"]:  # SparseAdam's keys only
+        for key in list(g):
+            if key not in ("lr", "betas", "eps", "maximize", "params"):
+                del g[key]
+    for saved in (state, old_style):
+        fresh = SACAgent(LinkMLPBackbone, SPEC, seed=1).alpha
+        fresh.load_state_dict(saved)
+        fresh.update(log_prob, n_real, group)
+        reference = copy.deepcopy(alpha)
+        reference.update(log_prob, n_real, group)
+        assert torch.equal(fresh.values(), reference.values())

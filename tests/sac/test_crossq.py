@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from morph.backbones import BACKBONES, get_backbone
-from morph.sac import SACAgent, SACConfig
+from morph.sac import SACAgent, SACConfig, losses
 
 from .helpers import SPEC, make_batch
 
@@ -42,7 +42,7 @@ def test_the_joint_pass_is_what_the_target_bootstraps_from() -> None:
     batch = make_batch(MIXED, seed=1, terminated=[True] + [False] * 7)
     noise = torch.zeros(len(MIXED), SPEC.n_max)
     alpha = torch.full((len(MIXED),), 0.2)
-    loss, _ = agent._crossq_critic_terms(batch, noise, alpha)
+    loss = losses.crossq_critic_loss(agent.nets, batch, noise, alpha, agent.config).loss
     # the same numbers by hand: both halves through one training-mode pass
     agent2 = _crossq_agent("gru")
     mean, log_std = agent2.policy(batch.next_tokens, batch.mask, batch.next_globals)
