@@ -20,8 +20,9 @@ from pathlib import Path
 from morph.cli import HelpFormatter
 from morph.sweep.executors import EXECUTORS, make_executor
 from morph.sweep.index import INDEX_CSV, STATUS_DONE
+from morph.sweep.load import load_sweep
 from morph.sweep.runner import plan, run_sweep, summarise
-from morph.sweep.spec import DEFAULT_SIZE, load_sweep
+from morph.sweep.schema import DEFAULT_SIZE
 
 DEFAULT_ROOT: str = "runs"
 """Run root used without ``--root``."""

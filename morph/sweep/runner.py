@@ -46,7 +46,7 @@ from morph.sweep.index import (
     write_index,
 )
 from morph.sweep.jobs import ERROR_FILE, Job, JobResult
-from morph.sweep.spec import RunSpec, Sweep
+from morph.sweep.schema import RunSpec, Sweep
 
 
 @dataclass(frozen=True)

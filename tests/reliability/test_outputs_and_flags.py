@@ -12,7 +12,7 @@ import pytest
 
 from morph import evaluate, train
 from morph.sweep import SpecError, load_sweep
-from morph.sweep.spec import train_flags
+from morph.sweep.schema import train_flags
 
 from .tiny import TINY_RUN
 

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from morph.sweep.spec import HASH_LENGTH, RunSpec, SpecError, load_sweep
+from morph.sweep.load import load_sweep
+from morph.sweep.schema import HASH_LENGTH, RunSpec, SpecError
 
 BASELINES = Path(__file__).resolve().parents[2] / "baselines"
 
