@@ -34,10 +34,11 @@ import importlib.util
 import io
 import json
 import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
+
+from morph.atomic import atomic_write_bytes, temporary_glob
 
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.csv"
@@ -65,33 +66,17 @@ EVAL_COLUMNS: tuple[str, ...] = (
 )
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers see the old or the new file, never a part."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def temporary_files(run_dir: Path, names: Iterable[str] = RUN_FILES) -> list[Path]:
     """The temporary files that atomic writes of ``names`` in ``run_dir`` left behind.
 
-    :func:`atomic_write_bytes` and :func:`morph.checkpoint.save_checkpoint` write
-    ``.<name>.<random>.tmp`` beside the target and remove it unless the process is killed during
-    the write; whoever holds the run's lock (:mod:`morph.run_lock`) may delete what is left.
+    Every atomic write (:mod:`morph.atomic`, also used by :func:`morph.checkpoint.save_checkpoint`)
+    writes ``.<name>.<random>.tmp`` beside the target and removes it unless the process is killed
+    during the write; whoever holds the run's lock (:mod:`morph.run_lock`) may delete what is left.
     """
     run_dir = Path(run_dir)
     found: list[Path] = []
     for name in names:
-        found += sorted(p for p in run_dir.glob(f".{name}.*.tmp") if p.is_file())
+        found += sorted(p for p in run_dir.glob(temporary_glob(name)) if p.is_file())
     return found
 
 
@@ -105,11 +90,6 @@ def remove_temporary_files(run_dir: Path, names: Iterable[str] = RUN_FILES) -> l
             continue
         removed.append(path)
     return removed
-
-
-def atomic_write_json(path: Path, payload: Mapping[str, Any]) -> None:
-    """Write ``payload`` as indented JSON, atomically."""
-    atomic_write_bytes(Path(path), (json.dumps(payload, indent=2, sort_keys=True) + "\n").encode())
 
 
 def read_json(path: Path) -> dict[str, Any]:

@@ -37,6 +37,7 @@ import torch
 
 import morph
 from morph import seeding
+from morph.atomic import atomic_write_json
 from morph.backbones import get_backbone
 from morph.backbones.base import BackboneSpec
 from morph.buffer import ReplayBuffer
@@ -57,7 +58,6 @@ from morph.run_dir import (
     EVAL_FILE,
     METRICS_FILE,
     MetricsWriter,
-    atomic_write_json,
     check_mirrors,
     curve_gaps,
     metric_steps,

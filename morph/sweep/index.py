@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from morph.run_dir import atomic_write_bytes, atomic_write_json
+from morph.atomic import atomic_write_bytes, atomic_write_json
 
 INDEX_CSV: str = "index.csv"
 """File name of the CSV index under ``ROOT/<experiment>/``."""

@@ -23,14 +23,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from morph.atomic import atomic_write_bytes, atomic_write_json
 from morph.run_dir import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
     DONE_FILE,
     EVAL_FILE,
     METRICS_FILE,
-    atomic_write_bytes,
-    atomic_write_json,
     remove_temporary_files,
 )
 from morph.run_lock import RunInUse, RunLock

@@ -7,13 +7,13 @@ from pathlib import Path
 
 import pytest
 
+from morph.atomic import atomic_write_json
 from morph.run_dir import (
     CONFIG_FILE,
     DONE_FILE,
     EVAL_FILE,
     METRICS_FILE,
     MetricsWriter,
-    atomic_write_json,
     write_eval_csv,
 )
 

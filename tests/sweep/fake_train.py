@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+from morph.atomic import atomic_write_bytes, atomic_write_json
 from morph.run_dir import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
@@ -28,8 +29,6 @@ from morph.run_dir import (
     EVAL_FILE,
     METRICS_FILE,
     MetricsWriter,
-    atomic_write_bytes,
-    atomic_write_json,
     write_eval_csv,
 )
 
