@@ -10,10 +10,10 @@ Payload convention (a ``dict``)::
 Every value must be loadable by ``torch.load(weights_only=True)``: tensors, ``int`` (of any size),
 ``float``, ``bool``, ``str``, ``None`` and ``dict`` / ``list`` / ``tuple`` of these.
 :func:`save_checkpoint` checks this before writing, so a bad payload fails at save time with the
-offending key, not at the next load. The file is first written (by streaming ``torch.save``, so a
-large replay buffer is never held twice in memory) to a temporary file in the same directory,
-fsynced, then moved over ``path`` with ``os.replace``: a reader sees the old or the new checkpoint,
-never a part of one.
+offending key, not at the next load. ``torch.save`` streams into :func:`morph.atomic.atomic_open`
+(so a large replay buffer is never held twice in memory): a temporary file in the same directory,
+fsynced, moved over ``path`` with ``os.replace``, then the directory fsynced. A reader sees the
+old or the new checkpoint, never a part of one.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ import os
 import pickle
 import random
 import re
-import tempfile
 import warnings
 import zipfile
 from collections import OrderedDict
@@ -32,6 +31,8 @@ from typing import Any
 
 import numpy as np
 import torch
+
+from morph.atomic import atomic_open
 
 FORMAT_VERSION: int = 1
 """Version of the payload layout; bumped when a reader of the old layout would misread the new."""
@@ -62,18 +63,8 @@ def save_checkpoint(path: str | os.PathLike[str], payload: Mapping[str, Any]) ->
         )
     _check_weights_only_safe(payload, "payload")
     data = {**payload, "format_version": FORMAT_VERSION}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(data, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
+    with atomic_open(path, sync_dir=True) as f:
+        torch.save(data, f)
 
 
 def load_checkpoint(
@@ -240,20 +231,6 @@ def _check_weights_only_safe(value: Any, where: str) -> None:
         f"{where} is a {type(value).__name__}, which torch.load(weights_only=True) cannot read; "
         "use tensors, python numbers, strings, None, dicts, lists or tuples"
     )
-
-
-def _fsync_dir(directory: Path) -> None:
-    """Make the rename durable (a no-op where directories cannot be opened, e.g. Windows)."""
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def _first_line(err: BaseException) -> str:

@@ -25,13 +25,13 @@ import functools
 import hashlib
 import math
 import os
-import tempfile
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 
 import jinja2
 
+from morph.atomic import atomic_write_bytes
 from morph.morphology import MAX_LINKS, Morphology
 
 LINK_RADIUS: float = 0.02
@@ -240,8 +240,8 @@ def cache_dir() -> Path:
 def write_cached(text: str, directory: Path | None = None) -> Path:
     """Write ``text`` to ``<directory>/<sha256>.urdf`` unless it is there already.
 
-    The text goes to a temporary file in the same folder first and is then renamed into place
-    (atomic on POSIX), so readers never see a partial file.
+    The file is written atomically (:func:`morph.atomic.atomic_write_bytes`), so concurrent
+    processes rendering the same chain never see a partial file.
 
     Args:
         text: URDF text.
@@ -254,16 +254,8 @@ def write_cached(text: str, directory: Path | None = None) -> Path:
     path = folder / f"{content_hash(text)}.urdf"
     if path.is_file():
         return path
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".urdf")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; the cache is for every reader
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # a temporary file is private to its owner; the cache is for every reader
+    atomic_write_bytes(path, text.encode("utf-8"), permissions=0o644)
     return path
 
 

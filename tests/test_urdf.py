@@ -6,6 +6,7 @@ import math
 import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pybullet as p
@@ -88,14 +89,14 @@ def test_cache_is_written_once_atomically_and_hit_after(
     assert sorted(os.listdir(_isolated_cache)) == [first.name]  # no temporary files left
     assert first.stat().st_mode & 0o777 == 0o644
 
-    writes: list[object] = []
-    real_mkstemp = urdf.tempfile.mkstemp
+    writes: list[Path] = []
+    real_write = urdf.atomic_write_bytes
 
-    def counting_mkstemp(*args: object, **kwargs: object) -> tuple[int, str]:
-        writes.append(args)
-        return real_mkstemp(*args, **kwargs)  # type: ignore[arg-type]
+    def counting_write(path: Path, data: bytes, **kwargs: Any) -> None:
+        writes.append(path)
+        real_write(path, data, **kwargs)
 
-    monkeypatch.setattr(urdf.tempfile, "mkstemp", counting_mkstemp)
+    monkeypatch.setattr(urdf, "atomic_write_bytes", counting_write)
     assert urdf_path(PAPER_ENVS["env5"]) == first
     assert writes == []  # the second call is a cache hit
     urdf_path(PAPER_ENVS["env4"])
