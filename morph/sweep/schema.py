@@ -1,4 +1,4 @@
-"""The sweep schema: what a sweep YAML may say, and the frozen types it is read into and expanded to.
+"""The sweep schema: what a sweep YAML may say, and the frozen types it is read and expanded into.
 
 This module holds definitions only: the constants and types that :mod:`morph.sweep.load` (reading
 and checking a YAML) and :mod:`morph.sweep.expand` (turning it into runs) share, and that the
@@ -123,7 +123,7 @@ class TrainFlag:
     choices: tuple[Any, ...] | None = None
 
     def command(self, value: str) -> list[str]:
-        """The command-line arguments for the YAML value ``value`` (as :func:`cli_string` wrote it)."""
+        """The command-line arguments for the YAML value ``value`` (a :func:`cli_string`)."""
         if self.kind == "switch":
             return [self.option] if value == "true" else []
         if self.kind == "boolean":
