@@ -1,6 +1,7 @@
 """The training run's configuration: a frozen dataclass tree, built from the command line.
 
-``TrainConfig`` holds what the user chose; values derived from it (the largest link count of the
+``TrainConfig`` holds what the user chose, plus the few choices ``morph.train`` made for them
+(:attr:`TrainConfig.derived`, e.g. ``--compile`` auto), kept apart; values derived from it (the largest link count of the
 run, the resolved morphologies) live in :class:`RunLayout`, never written back into the config.
 ``--set sac.FIELD=VALUE`` and ``--set backbone.FIELD=VALUE`` override any field of the SAC config
 or of the backbone preset; values are parsed as YAML scalars (``yaml.safe_load``) and type-checked
@@ -23,76 +24,119 @@ from morph.morphology import MAX_LINKS, Morphology, Sampler, is_sampler_spec, pa
 FINETUNE_MODES: tuple[str, ...] = ("full", "frozen-trunk", "heads")
 
 
+def split_specs(text: str | Sequence[str]) -> tuple[str, ...]:
+    """Split a comma-separated spec list, keeping a sampler spec whole."""
+    items = text.split(",") if isinstance(text, str) else list(text)
+    items = [s.strip() for s in items if s.strip()]
+    if any(is_sampler_spec(s) for s in items) and len(items) != 1:
+        raise ValueError(f"a sampler spec must stand alone; got {items}")
+    return tuple(items)
+
+
+def option(default: Any, help: str, **cli: Any) -> Any:
+    """A config field with its command-line help: the one place a training option is defined.
+
+    :func:`morph.cli.add_config_flags` makes ``--FIELD-NAME`` from it (and the sweep's accepted
+    keys come from that parser). ``cli`` holds optional ``flag`` (the option string, e.g. a
+    negative switch ``--no-save-buffer`` for a field that defaults to True), ``choices``,
+    ``parse`` (a callable from the command-line string), ``unset`` (the flag defaults to ``None``,
+    resolved later: ``help`` says to what) and ``cli=False`` (set by other flags).
+    """
+    return dataclasses.field(default=default, metadata={"help": help, **cli})
+
+
 @dataclass(frozen=True)
 class TrainConfig:
-    """What a training run does (everything needed to rerun it).
+    """What a training run does (everything needed to rerun it); each field's ``help`` says what
+    it means, and is also its ``python -m morph.train --help`` text."""
 
-    Attributes:
-        backbone: registered backbone name (``morph.backbones.BACKBONES``).
-        preset: the backbone's named preset (``default``, ``tiny``, ``paper`` for gru).
-        envs: training morphologies: spec strings, or one sampler spec.
-        eval_envs: morphologies evaluated periodically and at the end.
-        total_steps: environment steps summed over all arms. The default, 60k, sizes the main
-            job for a laptop's half hour (measured times: ``docs/benchmarks.md``, "The default
-            job's wall time").
-        seed: seed of everything (envs, networks, buffer sampling, exploration).
-        num_envs: arms stepped together (K); 0 means two per training morphology.
-        log_every: env steps between two rows of training metrics (losses, alpha, returns).
-        eval_every: env steps between periodic evaluations (0: only at the end).
-        eval_at_start: also evaluate before the first step, with ``eval_episodes`` episodes: the
-            step-0 point of a learning curve; for a fine-tune run, its zero-shot success.
-        eval_episodes: episodes per morphology in periodic evaluations.
-        final_eval_episodes: episodes per morphology in the final evaluation.
-        checkpoint_every: env steps between checkpoints (0: only the final one, so a killed run
-            cannot be resumed; ``morph.train`` warns).
-        save_buffer: store the replay buffer in the checkpoint for an exact resume.
-        device: ``cpu`` or ``cuda``.
-        init_from: checkpoint to initialise the networks from (fine-tuning), or ``None``.
-        finetune: what trains when ``init_from`` is set: ``full``, ``frozen-trunk`` or ``heads``
-            (:mod:`morph.sac.agent`).
-        finetune_reset_alpha: start a fine-tune's entropy temperature at ``sac.init_alpha``
-            instead of carrying the pretrained one over.
-        sac_overrides: ``FIELD=VALUE`` overrides of the SAC config.
-        backbone_overrides: ``FIELD=VALUE`` overrides of the backbone preset.
-        tags: free-form labels for sweeps and analysis.
-        n_max: largest link count the networks accept; 0 means the largest of envs and eval_envs.
-        max_wall_time: seconds of training (wall clock, evaluations included) after which the run
-            stops early and makes its final evaluation; 0 means no limit. For time-to-result
-            protocols: such a run's length depends on the machine, so it is not reproducible step
-            for step.
-        tensorboard: also write every ``metrics.csv`` row to TensorBoard event files in
-            ``RUN_DIR/tb``, tagged ``MORPHOLOGY/METRIC`` (:class:`morph.run_dir.TensorBoardWriter`),
-            so that ``tensorboard --logdir runs`` shows training live.
-        wandb: also log every ``metrics.csv`` row to Weights & Biases
-            (:class:`morph.run_dir.WandbWriter`); needs the ``wandb`` package, which morph does
-            not depend on.
-    """
-
-    backbone: str = "gru"
-    preset: str = "default"
-    envs: tuple[str, ...] = ("1-1", "env1")
-    eval_envs: tuple[str, ...] = ("1-1", "env1", "env4")
-    total_steps: int = 60_000
-    seed: int = 0
-    num_envs: int = 0
-    log_every: int = 1_000
-    eval_every: int = 10_000
-    eval_at_start: bool = False
-    eval_episodes: int = 50
-    final_eval_episodes: int = 200
-    checkpoint_every: int = 10_000
-    save_buffer: bool = True
-    device: str = "cpu"
-    init_from: str | None = None
-    finetune: str = "full"
-    finetune_reset_alpha: bool = False
-    sac_overrides: tuple[str, ...] = ()
-    backbone_overrides: tuple[str, ...] = ()
-    tags: tuple[tuple[str, str], ...] = ()
-    n_max: int = 0
-    max_wall_time: float = 0.0
-    tensorboard: bool = True
-    wandb: bool = False
+    backbone: str = option("gru", "registered backbone (morph.backbones.BACKBONES)")
+    preset: str = option(
+        "default",
+        "the backbone's size preset: default or tiny; for gru also paper (the paper's networks) "
+        "and paper-ln (the same with LayerNorm critics)",
+    )
+    envs: tuple[str, ...] = option(
+        ("1-1", "env1"), "training morphologies: specs or one sampler", parse=split_specs
+    )
+    eval_envs: tuple[str, ...] = option(
+        ("1-1", "env1", "env4"), "evaluation morphologies", parse=split_specs
+    )
+    total_steps: int = option(
+        60_000,
+        "env steps over all arms (default: 60000; with --resume, the run's own); with --resume, "
+        "a larger value than the run's extends it, even once it has finished",
+        unset=True,
+    )
+    seed: int = option(0, "seed of everything: envs, networks, buffer sampling, exploration")
+    num_envs: int = option(0, "arms stepped together (0: 2 per training morphology)")
+    log_every: int = option(1_000, "env steps between rows of training metrics")
+    eval_every: int = option(
+        10_000, "env steps between periodic evaluations (0: only the final one)"
+    )
+    eval_at_start: bool = option(
+        False,
+        "also evaluate at step 0 (default: on with --init-from, where it is the zero-shot point "
+        "of the fine-tune curve; off otherwise)",
+        unset=True,
+    )
+    eval_episodes: int = option(
+        50, "episodes per arm in each periodic evaluation (env seeds 0 ... E-1)"
+    )
+    final_eval_episodes: int = option(200, "episodes per arm in the final evaluation (eval.csv)")
+    checkpoint_every: int = option(
+        10_000,
+        "env steps between checkpoints (0: only the final one, so a killed run cannot resume)",
+    )
+    save_buffer: bool = option(
+        True,
+        "leave the replay buffer out of checkpoints",
+        flag="--no-save-buffer",
+    )
+    device: str = option("cpu", "cpu or cuda")
+    init_from: str | None = option(
+        None,
+        "checkpoint or run directory to fine-tune from (default: none, train from scratch)",
+    )
+    finetune: str = option(
+        "full",
+        "what a fine-tune trains: everything, all but the actor's trunk (frozen-trunk), or only "
+        "the output layers (heads); a module's trunk is all but its output layer",
+        choices=FINETUNE_MODES,
+    )
+    finetune_reset_alpha: bool = option(
+        False,
+        "start a fine-tune's entropy temperature at sac.init_alpha instead of the pretrained "
+        "agent's",
+        flag="--finetune-reset-alpha",
+    )
+    sac_overrides: tuple[str, ...] = option((), "FIELD=VALUE overrides of SACConfig", cli=False)
+    backbone_overrides: tuple[str, ...] = option(
+        (), "FIELD=VALUE overrides of the backbone preset", cli=False
+    )
+    tags: tuple[tuple[str, str], ...] = option((), "labels for sweeps and analysis", cli=False)
+    derived: tuple[tuple[str, str], ...] = option(
+        (),
+        "SCOPE.FIELD=VALUE choices morph.train made for the user, not given by them (sac.compile "
+        "by --compile auto); applied after the overrides and kept by a resumed or extended run",
+        cli=False,
+    )
+    n_max: int = option(0, "largest link count the networks accept (0: from the envs)")
+    max_wall_time: float = option(
+        0.0,
+        "stop training after this many seconds of wall clock (evaluations included) and make the "
+        "final evaluation; 0: no limit. Such a run's length depends on the machine",
+    )
+    tensorboard: bool = option(
+        True,
+        "also write every metrics.csv row to TensorBoard event files in RUN_DIR/tb "
+        "(tensorboard --logdir runs)",
+    )
+    wandb: bool = option(
+        False,
+        "also log every metrics.csv row to Weights & Biases (needs the wandb package; project "
+        "$WANDB_PROJECT, else morph)",
+    )
 
     def __post_init__(self) -> None:
         if self.total_steps <= 0:
@@ -131,11 +175,24 @@ class TrainConfig:
             )
         if not 0 <= self.n_max <= MAX_LINKS:
             raise ValueError(f"n_max must lie in [0, {MAX_LINKS}]; got {self.n_max}")
+        for key, _ in self.derived:
+            if key.partition(".")[0] not in ("sac", "backbone") or "." not in key:
+                raise ValueError(f"derived key {key!r} must be sac.FIELD or backbone.FIELD")
+
+    def overrides(self, scope: str) -> tuple[str, ...]:
+        """The ``FIELD=VALUE`` overrides of ``scope`` (``"sac"`` or ``"backbone"``): the user's,
+        then the :attr:`derived` ones (so a derived value is what the run uses)."""
+        given = self.sac_overrides if scope == "sac" else self.backbone_overrides
+        chosen = [
+            f"{k.partition('.')[2]}={v}" for k, v in self.derived if k.startswith(scope + ".")
+        ]
+        return (*given, *chosen)
 
     def to_json(self) -> dict[str, Any]:
-        """A JSON-ready dict (tuples become lists, tags a dict)."""
+        """A JSON-ready dict (tuples become lists, tags and derived values dicts)."""
         out = dataclasses.asdict(self)
         out["tags"] = dict(self.tags)
+        out["derived"] = dict(self.derived)
         return out
 
     @classmethod
@@ -152,7 +209,7 @@ class TrainConfig:
         hints = typing.get_type_hints(cls)
         kwargs = {}
         for key, value in data.items():
-            if key == "tags" and isinstance(value, Mapping):
+            if key in ("tags", "derived") and isinstance(value, Mapping):
                 value = sorted([k, v] for k, v in value.items())
             kwargs[key] = _coerce(value, hints[key], key)
         return cls(**kwargs)
@@ -209,15 +266,6 @@ class RunLayout:
         if isinstance(self.train, tuple):
             return self.train.index(morphology)
         return morphology.n_links - 1
-
-
-def split_specs(text: str | Sequence[str]) -> tuple[str, ...]:
-    """Split a comma-separated spec list, keeping a sampler spec whole."""
-    items = text.split(",") if isinstance(text, str) else list(text)
-    items = [s.strip() for s in items if s.strip()]
-    if any(is_sampler_spec(s) for s in items) and len(items) != 1:
-        raise ValueError(f"a sampler spec must stand alone; got {items}")
-    return tuple(items)
 
 
 def _coerce(value: Any, annotation: Any, where: str) -> Any:

@@ -42,8 +42,8 @@ from morph.backbones import get_backbone
 from morph.backbones.base import BackboneSpec
 from morph.buffer import ReplayBuffer
 from morph.checkpoint import capture_rng_state, load_checkpoint, restore_rng_state, save_checkpoint
-from morph.cli import HelpFormatter
-from morph.config import FINETUNE_MODES, RunLayout, TrainConfig, apply_overrides, split_specs
+from morph.cli import HelpFormatter, add_config_flags, config_values
+from morph.config import RunLayout, TrainConfig, apply_overrides
 from morph.envs import MultiMorphologyVectorEnv
 from morph.evaluation import EvalResult, evaluate_policy, format_table
 from morph.her import Hindsight
@@ -71,50 +71,19 @@ from morph.sac import SACAgent, SACConfig, updates_due
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command-line interface."""
-    d = TrainConfig()
+    """The command-line interface: a flag per :class:`TrainConfig` field (its ``help`` and
+    default come from the field), plus the options of the invocation itself."""
     p = argparse.ArgumentParser(
         prog="python -m morph.train",
         description=__doc__.split("\n\n")[0],
         formatter_class=HelpFormatter,
     )
-    p.add_argument(
-        "--backbone", default=d.backbone, help="registered backbone (morph.backbones.BACKBONES)"
-    )
-    p.add_argument(
-        "--preset",
-        default=d.preset,
-        help="the backbone's size preset: default or tiny; for gru also paper (the paper's "
-        "networks) and paper-ln (the same with LayerNorm critics)",
-    )
-    p.add_argument(
-        "--envs", default=",".join(d.envs), help="training morphologies: specs or one sampler"
-    )
-    p.add_argument("--eval-envs", default=",".join(d.eval_envs), help="evaluation morphologies")
-    p.add_argument(
-        "--total-steps",
-        type=int,
-        default=None,
-        help=f"env steps over all arms (default: {d.total_steps}; with --resume, the run's own); "
-        "with --resume, a larger value than the run's extends it, even once it has finished",
-    )
-    p.add_argument(
-        "--seed",
-        type=int,
-        default=d.seed,
-        help="seed of everything: envs, networks, buffer sampling, exploration",
-    )
+    add_config_flags(p, TrainConfig)
     p.add_argument(
         "--run-dir",
         type=Path,
         default=None,
         help="the run directory (default: runs/<backbone>-s<seed>-<time>)",
-    )
-    p.add_argument(
-        "--num-envs",
-        type=int,
-        default=d.num_envs,
-        help="arms stepped together (0: 2 per training morphology)",
     )
     p.add_argument(
         "--updates-per-step",
@@ -124,77 +93,12 @@ def build_parser() -> argparse.ArgumentParser:
         f"{SACConfig.updates_per_step})",
     )
     p.add_argument(
-        "--log-every",
-        type=int,
-        default=d.log_every,
-        help="env steps between rows of training metrics",
-    )
-    p.add_argument(
-        "--eval-every",
-        type=int,
-        default=d.eval_every,
-        help="env steps between periodic evaluations (0: only the final one)",
-    )
-    p.add_argument(
-        "--eval-at-start",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="also evaluate at step 0 (default: on with --init-from, where it is the zero-shot "
-        "point of the fine-tune curve; off otherwise)",
-    )
-    p.add_argument(
-        "--eval-episodes",
-        type=int,
-        default=d.eval_episodes,
-        help="episodes per arm in each periodic evaluation (env seeds 0 ... E-1)",
-    )
-    p.add_argument(
-        "--final-eval-episodes",
-        type=int,
-        default=d.final_eval_episodes,
-        help="episodes per arm in the final evaluation (eval.csv)",
-    )
-    p.add_argument(
-        "--checkpoint-every",
-        type=int,
-        default=d.checkpoint_every,
-        help="env steps between checkpoints (0: only the final one, so a killed run cannot resume)",
-    )
-    p.add_argument(
-        "--no-save-buffer", action="store_true", help="leave the replay buffer out of checkpoints"
-    )
-    p.add_argument("--device", default=d.device, help="cpu or cuda")
-    p.add_argument(
         "--compile",
         action=argparse.BooleanOptionalAction,
         default=None,
         help="torch.compile the SAC update (sac.compile); default: auto, on for backbones that "
         f"gain from it (gru) in CPU runs of at least {AUTO_COMPILE_MIN_STEPS} steps when a C++ "
         "compiler is found, off otherwise",
-    )
-    p.add_argument(
-        "--n-max",
-        type=int,
-        default=d.n_max,
-        help="largest link count the networks accept (0: from the envs)",
-    )
-    p.add_argument(
-        "--init-from",
-        default=None,
-        help="checkpoint or run directory to fine-tune from (default: none, train from scratch)",
-    )
-    p.add_argument(
-        "--finetune",
-        default=d.finetune,
-        choices=FINETUNE_MODES,
-        help="what a fine-tune trains: everything, all but the actor's trunk (frozen-trunk), or "
-        "only the output layers (heads); a module's trunk is all but its output layer",
-    )
-    p.add_argument(
-        "--finetune-reset-alpha",
-        action="store_true",
-        help="start a fine-tune's entropy temperature at sac.init_alpha instead of the "
-        "pretrained agent's",
     )
     p.add_argument(
         "--set",
@@ -222,36 +126,17 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help="torch CPU threads (1 is fastest for these small networks)",
     )
-    p.add_argument(
-        "--max-wall-time",
-        type=float,
-        default=d.max_wall_time,
-        help="stop training after this many seconds of wall clock (evaluations included) and make "
-        "the final evaluation; 0: no limit",
-    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument(
-        "--tensorboard",
-        action=argparse.BooleanOptionalAction,
-        default=d.tensorboard,
-        help="also write every metrics.csv row to TensorBoard event files in RUN_DIR/tb "
-        "(tensorboard --logdir runs)",
-    )
-    p.add_argument(
-        "--wandb",
-        action=argparse.BooleanOptionalAction,
-        default=d.wandb,
-        help="also log every metrics.csv row to Weights & Biases (needs the wandb package; "
-        "project $WANDB_PROJECT, else morph)",
-    )
     return p
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """Turn parsed arguments into a :class:`TrainConfig` (with clear errors)."""
-    total_steps = args.total_steps if args.total_steps is not None else TrainConfig.total_steps
+    values = config_values(args, TrainConfig)
+    total_steps = values.get("total_steps", TrainConfig.total_steps)
     sac_over: list[str] = []
     bb_over: list[str] = []
+    derived: list[tuple[str, str]] = []
     for item in args.overrides:
         scope, dot, rest = item.partition(".")
         if not dot or scope not in ("sac", "backbone"):
@@ -270,45 +155,26 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         crossq = any(
             o.partition("=")[0].strip() == "critic_mode" and "crossq" in o for o in sac_over
         )  # (CrossQ's update is not compiled)
-        if not crossq and auto_compile(args.backbone, total_steps, args.device):
+        if not crossq and auto_compile(values["backbone"], total_steps, values["device"]):
             # Recorded in the run's config, so that a resumed or extended run keeps the decision.
-            sac_over.append("compile=true")
+            derived.append(("sac.compile", "true"))
     tags = []
     for item in args.tags:
         key, eq, value = item.partition("=")
         if not eq or not key:
             raise ValueError(f"--tag {item!r}: expected KEY=VALUE")
         tags.append((key, value))
-    init_from = args.init_from
+    init_from = values["init_from"]
     if init_from is not None and Path(init_from).is_dir():
         init_from = str(Path(init_from) / CHECKPOINT_FILE)
-    eval_at_start = args.eval_at_start if args.eval_at_start is not None else init_from is not None
+    values.update(init_from=init_from, total_steps=total_steps)
+    values.setdefault("eval_at_start", init_from is not None)
     return TrainConfig(
-        backbone=args.backbone,
-        preset=args.preset,
-        envs=split_specs(args.envs),
-        eval_envs=split_specs(args.eval_envs),
-        total_steps=total_steps,
-        seed=args.seed,
-        num_envs=args.num_envs,
-        log_every=args.log_every,
-        eval_every=args.eval_every,
-        eval_at_start=eval_at_start,
-        eval_episodes=args.eval_episodes,
-        final_eval_episodes=args.final_eval_episodes,
-        checkpoint_every=args.checkpoint_every,
-        save_buffer=not args.no_save_buffer,
-        device=args.device,
-        init_from=init_from,
-        finetune=args.finetune,
-        finetune_reset_alpha=args.finetune_reset_alpha,
+        **values,
         sac_overrides=tuple(sac_over),
         backbone_overrides=tuple(bb_over),
         tags=tuple(sorted(tags)),
-        n_max=args.n_max,
-        max_wall_time=args.max_wall_time,
-        tensorboard=args.tensorboard,
-        wandb=args.wandb,
+        derived=tuple(derived),
     )
 
 
@@ -373,10 +239,10 @@ class Trainer:
                 f"presets: {', '.join(backbone.presets)}"
             )
         self.sac_config = finetune_sac_config(
-            apply_overrides(SACConfig(), config.sac_overrides, "sac"), config
+            apply_overrides(SACConfig(), config.overrides("sac"), "sac"), config
         )
         self.backbone_config = apply_overrides(
-            backbone.presets[config.preset], config.backbone_overrides, "backbone"
+            backbone.presets[config.preset], config.overrides("backbone"), "backbone"
         )
         init = None
         if config.init_from is not None:

@@ -17,6 +17,7 @@ import torch
 from morph import evaluate, train
 from morph.backbones import BACKBONES
 from morph.checkpoint import load_checkpoint
+from morph.config import TrainConfig
 from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE, DONE_FILE, EVAL_FILE, METRICS_FILE
 
 TINY = [
@@ -353,7 +354,18 @@ def test_resume_of_a_finished_run_is_a_no_op(tmp_path: Path, capsys) -> None:
 
 
 def _sac_overrides(*argv: str) -> tuple[str, ...]:
-    return train.config_from_args(train.build_parser().parse_args(list(argv))).sac_overrides
+    """What the run applies to SACConfig: the user's overrides, then the derived ones."""
+    return train.config_from_args(train.build_parser().parse_args(list(argv))).overrides("sac")
+
+
+def test_auto_compile_is_a_derived_value_not_a_user_override(with_compiler) -> None:
+    config = train.config_from_args(train.build_parser().parse_args(["--backbone", "gru"]))
+    assert config.sac_overrides == ()
+    assert config.derived == (("sac.compile", "true"),)
+    assert config.to_json()["derived"] == {"sac.compile": "true"}
+    assert TrainConfig.from_json(config.to_json()) == config  # a resume keeps the decision
+    with pytest.raises(ValueError, match="must be sac.FIELD or backbone.FIELD"):
+        TrainConfig(derived=(("compile", "true"),))
 
 
 @pytest.fixture
@@ -399,13 +411,15 @@ def test_cxx_compiler_follows_the_environment(monkeypatch: pytest.MonkeyPatch, t
 def test_a_resumed_run_keeps_its_compile_decision(
     tmp_path: Path, with_compiler, monkeypatch: pytest.MonkeyPatch, capsys
 ) -> None:
-    """The auto decision is written into config.json's overrides, which --resume rebuilds from:
-    a run extended past a changed threshold still compiles."""
+    """The auto decision is written into config.json as a derived value, which --resume rebuilds
+    from: a run extended past a changed threshold still compiles."""
     monkeypatch.setattr(torch, "compile", lambda fn, **_: fn)  # the decision, not inductor
     monkeypatch.setattr(train, "AUTO_COMPILE_MIN_STEPS", 200)
     run = tmp_path / "run"
     assert _train(tmp_path, "--backbone", "gru", "--total-steps", "200", "--run-dir", str(run)) == 0
-    assert "compile=true" in json.loads((run / CONFIG_FILE).read_text())["sac_overrides"]
+    saved = json.loads((run / CONFIG_FILE).read_text())
+    assert saved["derived"] == {"sac.compile": "true"}
+    assert not any("compile" in o for o in saved["sac_overrides"])
     assert "update is compiled" in capsys.readouterr().out
     monkeypatch.setattr(train, "AUTO_COMPILE_MIN_STEPS", 10**9)
     assert _train(tmp_path, "--resume", "--total-steps", "300", "--run-dir", str(run)) == 0
