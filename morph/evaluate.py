@@ -97,7 +97,7 @@ def _policy(source: Path, device: str, arms: list[Morphology]) -> tuple[Policy, 
         def policy(obs: VecObs) -> np.ndarray:
             return agent.act_np(obs, deterministic=True)
 
-    if not getattr(get_backbone(backbone), "fixed_width", False):
+    if not get_backbone(backbone).fixed_width:
         n_max = max(n_max, widest)
     too_long = [m.label for m in arms if m.n_links > n_max]
     if too_long:

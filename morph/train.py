@@ -202,7 +202,7 @@ def auto_compile(backbone: str, total_steps: int, device: str) -> bool:
     on the CPU (where the gain was measured), for runs of at least :data:`AUTO_COMPILE_MIN_STEPS`
     steps, on Linux or macOS with a C++ compiler (:func:`cxx_compiler`)."""
     try:
-        by_default = bool(getattr(get_backbone(backbone), "compile_by_default", False))
+        by_default = get_backbone(backbone).compile_by_default
     except ValueError:
         return False  # an unknown backbone: the Trainer reports it
     return (

@@ -36,23 +36,41 @@ __all__ = [
 ]
 
 
-class BackboneRegistry(MutableMapping[str, type]):
+CONTRACT_MEMBERS: tuple[str, ...] = (
+    "name",
+    "Config",
+    "presets",
+    "fixed_width",
+    "compile_by_default",
+    "build_actor",
+    "build_critic",
+)
+"""What every registered backbone class defines (:class:`morph.backbones.base.Backbone`)."""
+
+
+class BackboneRegistry(MutableMapping[str, Backbone]):
     """Backbone classes by name; an entry may be a class or a ``"module:Class"`` path, which is
     imported (once) when the entry is first looked up. Iterating gives the names, importing
     nothing."""
 
-    def __init__(self, entries: dict[str, type | str]) -> None:
-        self._entries: dict[str, type | str] = dict(entries)
+    def __init__(self, entries: dict[str, Backbone | str]) -> None:
+        self._entries: dict[str, Backbone | str] = dict(entries)
 
-    def __getitem__(self, name: str) -> type:
+    def __getitem__(self, name: str) -> Backbone:
         entry = self._entries[name]
         if isinstance(entry, str):
             module, _, attr = entry.partition(":")
             entry = getattr(importlib.import_module(module), attr)
             self._entries[name] = entry
+        missing = [m for m in CONTRACT_MEMBERS if not hasattr(entry, m)]
+        if missing:
+            raise ValueError(
+                f"backbone {name!r} ({entry!r}) lacks {', '.join(missing)} of the backbone "
+                "contract (morph.backbones.base.Backbone)"
+            )
         return entry
 
-    def __setitem__(self, name: str, backbone: type | str) -> None:
+    def __setitem__(self, name: str, backbone: Backbone | str) -> None:
         self._entries[name] = backbone
 
     def __delitem__(self, name: str) -> None:
@@ -79,7 +97,7 @@ BACKBONES = BackboneRegistry(
 """Registered backbones by name."""
 
 
-def get_backbone(name: str) -> Any:
+def get_backbone(name: str) -> Backbone:
     """The backbone class registered as ``name``.
 
     Raises:

@@ -36,7 +36,7 @@ slower per-sample fallback there.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol
+from typing import Any, Protocol
 
 import torch
 from torch import nn
@@ -150,20 +150,27 @@ class CriticModule(Protocol):
 
 
 class Backbone(Protocol):
-    """A registered backbone: its config presets and its two builders."""
+    """A registered backbone: its config presets and its two builders.
 
-    name: ClassVar[str]
+    A backbone is a class used as such (never instantiated), so its members are class
+    attributes and static methods; mypy checks a class against this protocol where it is
+    registered (:data:`morph.backbones.BACKBONES`) or passed to the agent. (The members are not
+    declared ``ClassVar`` here: a class object can only match a protocol's plain members.)
+    """
+
+    name: str
     """The registry key, e.g. ``"gru"``."""
-    Config: ClassVar[type]
+    Config: type
     """The frozen dataclass of hyper-parameters (one docstring per field)."""
-    presets: ClassVar[dict[str, Any]]
+    presets: dict[str, Any]
     """Named ``Config`` instances; must contain ``"default"`` (CPU-friendly) and ``"tiny"`` (tests)."""
-    # Optional: ``fixed_width: ClassVar[bool]``, True when the networks accept at most
-    # ``spec.n_max`` links (the ``mlp``); absent means any ``N``, so a run can evaluate such an
-    # agent zero-shot on longer arms.
-    # Optional: ``compile_by_default: ClassVar[bool]``, True where ``torch.compile`` of the SAC
-    # update was measured to pay for itself; ``morph.train`` then compiles long CPU runs of this
-    # backbone unless told otherwise (``morph.train.auto_compile``). Absent means False.
+    fixed_width: bool
+    """True when the networks accept at most ``spec.n_max`` links (the ``mlp``); False means any
+    ``N``, so a run can evaluate such an agent zero-shot on longer arms."""
+    compile_by_default: bool
+    """True where ``torch.compile`` of the SAC update pays for itself (``docs/benchmarks.md``);
+    ``morph.train`` then compiles long CPU runs of this backbone unless told otherwise
+    (``morph.train.auto_compile``)."""
 
     @staticmethod
     def build_actor(spec: BackboneSpec, config: Any) -> nn.Module: ...

@@ -255,6 +255,8 @@ class GNNBackbone:
 
     name: ClassVar[str] = "gnn"
     Config: ClassVar[type] = GNNConfig
+    fixed_width: ClassVar[bool] = False
+    compile_by_default: ClassVar[bool] = False
     presets: ClassVar[dict[str, GNNConfig]] = {
         "default": GNNConfig(hidden=64, rounds=3, head_layers=1),
         "tiny": GNNConfig(hidden=8, rounds=2, head_layers=1),

@@ -244,10 +244,10 @@ class GRUBackbone:
     name: ClassVar[str] = "gru"
     Config: ClassVar[type] = GRUConfig
     compile_by_default: ClassVar[bool] = True
-    """``torch.compile`` of the update pays here: -24 % to -26 % per update on the AVX-512 build
-    machine, -16 % on an AVX2-only CPU (``docs/benchmarks.md``), for a one-off compilation of
-    one to two minutes with an empty inductor cache; ``morph.train``
-    compiles runs of at least :data:`morph.train.AUTO_COMPILE_MIN_STEPS` steps on the CPU."""
+    """``torch.compile`` of the update pays for its one-off compilation here
+    (``docs/benchmarks.md``, "Training throughput"); ``morph.train`` compiles runs of at least
+    :data:`morph.train.AUTO_COMPILE_MIN_STEPS` steps on the CPU."""
+    fixed_width: ClassVar[bool] = False
     presets: ClassVar[dict[str, GRUConfig]] = {
         # CPU-friendly: hidden 32 (not 64) halves the two recurrences, which dominate the actor.
         "default": GRUConfig(gru_hidden=32, mlp_hidden=256, mlp_layers=2),

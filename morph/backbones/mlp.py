@@ -142,6 +142,7 @@ class MLPBackbone:
     Config: ClassVar[type] = MLPConfig
     fixed_width: ClassVar[bool] = True
     """Its networks accept at most ``spec.n_max`` links (one input slot per link)."""
+    compile_by_default: ClassVar[bool] = False
     presets: ClassVar[dict[str, MLPConfig]] = {
         "default": MLPConfig(hidden=256, layers=2),
         "tiny": MLPConfig(hidden=16, layers=1),

@@ -216,6 +216,8 @@ class TransformerBackbone:
 
     name: ClassVar[str] = "transformer"
     Config: ClassVar[type] = TransformerConfig
+    fixed_width: ClassVar[bool] = False
+    compile_by_default: ClassVar[bool] = False
     presets: ClassVar[dict[str, TransformerConfig]] = {
         "default": TransformerConfig(d_model=64, layers=2, heads=4, ff=128),
         "tiny": TransformerConfig(d_model=8, layers=1, heads=2, ff=16),

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from morph.backbones.base import BackboneSpec
+from morph.backbones.base import Backbone, BackboneSpec
 from morph.buffer import Batch
 from morph.layout import VecObs
 from morph.sac import losses, networks, state
@@ -61,7 +61,7 @@ class SACAgent:
 
     def __init__(
         self,
-        backbone: str | Any,
+        backbone: str | Backbone,
         spec: BackboneSpec,
         backbone_config: Any = None,
         config: SACConfig | None = None,

@@ -25,7 +25,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from morph.backbones.base import BackboneSpec
+from morph.backbones.base import Backbone, BackboneSpec
 
 FINETUNE_MODES: tuple[str, ...] = ("full", "frozen-trunk", "heads")
 """Accepted fine-tune modes (see the module docstring)."""
@@ -41,7 +41,7 @@ class Networks:
 
 
 def build_networks(
-    backbone: Any,
+    backbone: Backbone,
     spec: BackboneSpec,
     config: Any,
     device: torch.device,
@@ -98,7 +98,7 @@ def count(params: Iterable[nn.Parameter]) -> int:
     return int(sum(p.numel() for p in params))
 
 
-def resolve_backbone(backbone: str | Any) -> Any:
+def resolve_backbone(backbone: str | Backbone) -> Backbone:
     """A backbone class from a registry name, or the class itself after a contract check."""
     if isinstance(backbone, str):
         from morph.backbones import get_backbone  # the registry imports every backbone
@@ -115,7 +115,7 @@ def resolve_backbone(backbone: str | Any) -> Any:
     return backbone
 
 
-def resolve_backbone_config(backbone: Any, config: Any) -> Any:
+def resolve_backbone_config(backbone: Backbone, config: Any) -> Any:
     """``None`` -> the ``"default"`` preset; a string -> that preset; anything else as given."""
     if config is None:
         config = "default"

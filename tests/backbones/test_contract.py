@@ -95,7 +95,7 @@ def real_outputs(module: nn.Module, role: str, batch: Batch) -> torch.Tensor:
 
 def max_links(backbone: Any, spec: BackboneSpec) -> int:
     """The largest N a backbone accepts in these tests."""
-    return spec.n_max if getattr(backbone, "fixed_width", False) else MAX_LINKS
+    return spec.n_max if backbone.fixed_width else MAX_LINKS
 
 
 # ----------------------------------------------------------------------------- contract checks
@@ -265,9 +265,7 @@ def test_contract(check: Any, name: str, overrides: dict[str, Any], role: str) -
 
 
 @pytest.mark.parametrize("role", ROLES)
-@pytest.mark.parametrize(
-    "name", [n for n in BACKBONES if not getattr(get_backbone(n), "fixed_width", False)]
-)
+@pytest.mark.parametrize("name", [n for n in BACKBONES if not get_backbone(n).fixed_width])
 def test_accepts_more_links_than_n_max(name: str, role: str) -> None:
     backbone = get_backbone(name)
     module = build(backbone, role, make_spec(4), tiny(backbone))
@@ -281,7 +279,7 @@ def test_accepts_more_links_than_n_max(name: str, role: str) -> None:
 @pytest.mark.parametrize("role", ROLES)
 @pytest.mark.parametrize(
     ("name", "overrides"),
-    [c for c in CASES if not getattr(get_backbone(str(c.values[0])), "fixed_width", False)],
+    [c for c in CASES if not get_backbone(str(c.values[0])).fixed_width],
 )
 def test_padding_position_is_irrelevant(name: str, overrides: dict[str, Any], role: str) -> None:
     """Sequence/graph/set backbones do not rely on real links coming first in a row."""
@@ -478,6 +476,8 @@ class _MeanBackbone:
     name: ClassVar[str] = "mean"
     Config: ClassVar[type] = _MeanConfig
     presets: ClassVar[dict[str, _MeanConfig]] = {"default": _MeanConfig(8), "tiny": _MeanConfig()}
+    fixed_width: ClassVar[bool] = False
+    compile_by_default: ClassVar[bool] = False
 
     @staticmethod
     def build_actor(spec: BackboneSpec, config: _MeanConfig) -> nn.Module:

@@ -39,3 +39,20 @@ def test_a_gru_run_does_not_import_torch_geometric() -> None:
         "assert 'torch_geometric' in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_every_registered_backbone_declares_the_whole_contract() -> None:
+    for name in BACKBONES:
+        backbone = get_backbone(name)
+        assert isinstance(backbone.fixed_width, bool), name
+        assert isinstance(backbone.compile_by_default, bool), name
+    assert [n for n in BACKBONES if get_backbone(n).fixed_width] == ["mlp"]
+
+
+def test_an_entry_missing_part_of_the_contract_is_a_clear_error() -> None:
+    class Partial:
+        name = "partial"
+
+    registry = BackboneRegistry({"partial": Partial})
+    with pytest.raises(ValueError, match="lacks Config, presets, fixed_width"):
+        registry["partial"]
