@@ -84,14 +84,14 @@ def _play_batch(
     env: MultiMorphologyVectorEnv, policy: Policy, seed: int
 ) -> tuple[list[float], list[bool], list[int]]:
     """One episode per arm; arm k is reset with ``seed + k``."""
-    k = env.num_envs
+    k, scale = env.num_envs, env.data_spec.action_scale
     obs = env.reset(episode_seeds=[seed + i for i in range(k)])
     returns = np.zeros(k, dtype=np.float64)
     lengths = np.zeros(k, dtype=np.int64)
     success = np.zeros(k, dtype=bool)
     running = np.ones(k, dtype=bool)
     while running.any():
-        actions = policy(obs) * THETA_MAX  # [K, N_max] radians
+        actions = policy(obs) * scale  # [K, N_max] radians
         obs, reward, terminated, truncated, infos = env.step(actions)
         returns += np.where(running, reward, 0.0)
         lengths += running

@@ -33,6 +33,7 @@ success (no bootstrap); ``truncated`` means the time limit (bootstrap).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -48,6 +49,25 @@ HOLD_STEPS: int = 50
 
 SUCCESS_BONUS: float = 250.0
 """Reward added on the step that completes ``HOLD_STEPS``."""
+
+
+@dataclass(frozen=True)
+class VecEnvSpec:
+    """The data contract of a vector env, read by whatever consumes its data (the trainer, the
+    replay buffer, evaluation) rather than each importing this module's constants.
+
+    Attributes:
+        token_dim: features per link token (``tokens [K, N_max, token_dim]``).
+        global_dim: features per arm (``globals [K, global_dim]``).
+        n_max: the padded link count of observations and actions.
+        action_scale: radians per unit of action: a policy's ``[-1, 1]`` output times this is
+            what :meth:`~morph.envs.MultiMorphologyVectorEnv.step` takes.
+    """
+
+    token_dim: int
+    global_dim: int
+    n_max: int
+    action_scale: float
 
 
 class VecObs(NamedTuple):

@@ -1,1 +1,1 @@
-"""Jinja2 URDF templates of planar chains, rendered by :mod:`morph.urdf`."""
+"""Jinja2 URDF templates of planar chains, rendered by :mod:`morph.envs.urdf`."""

@@ -24,7 +24,7 @@ For each N it prints
 and a servo table: the largest joint tracking error ``|realised - commanded|`` over 300 random
 actions and the mean step time (one run, not best-of), with PyBullet's exact MLCP solver
 (Dantzig, used) and its default iterative one (50 projected Gauss-Seidel iterations), and with
-the force limits of :func:`morph.urdf.joint_efforts` scaled by 1 (used), 0.5 and 0.25.
+the force limits of :func:`morph.envs.urdf.joint_efforts` scaled by 1 (used), 0.5 and 0.25.
 
 Times are wall-clock on the machine the command runs on. Each figure is the best of the repeats:
 other processes sharing the CPU only ever slow a repeat down, so the fastest one is the least

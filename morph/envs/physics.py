@@ -13,7 +13,7 @@ Chosen constants (see ``docs/env.md``):
   substep and, once there, for zero velocity, so each commanded increment is reached after the
   first substep and the arm is at rest at the end of every control step (the observation, which has
   no velocities, is then the full state). The force limit of each joint is its URDF effort limit
-  (:func:`morph.urdf.joint_efforts`).
+  (:func:`morph.envs.urdf.joint_efforts`).
 * The constraint solver is PyBullet's exact MLCP solver (Dantzig) rather than its default iterative
   one: the joint motors of a chain are coupled, and with 50 projected Gauss-Seidel iterations an
   8-link arm misses its targets by up to 0.4 rad, with the exact solver by less than 1e-14 rad;
@@ -35,8 +35,8 @@ import tempfile
 from collections.abc import Iterator, Sequence
 
 from morph.envs.bullet import p
+from morph.envs.urdf import joint_efforts, render_urdf, urdf_path
 from morph.morphology import Morphology
-from morph.urdf import joint_efforts, render_urdf, urdf_path
 
 PHYSICS_DT: float = 1.0 / 240.0
 """Length of one physics substep in seconds."""
@@ -117,7 +117,7 @@ class Arm:
         morphology: the arm.
         base_position: where the base joint sits in the world, in metres (arms sharing a client
             may overlap, as they never collide; apart, they leave the broadphase less to do).
-        cache: load the URDF from the on-disk cache (:func:`morph.urdf.urdf_path`). With False
+        cache: load the URDF from the on-disk cache (:func:`morph.envs.urdf.urdf_path`). With False
             the URDF goes to a temporary file that is deleted once loaded: for arms drawn from a
             continuous sampler, which would otherwise leave one cached file per episode.
     """

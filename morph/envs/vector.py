@@ -30,7 +30,7 @@ from gymnasium.utils import seeding
 
 from morph.envs import physics
 from morph.envs.task import HORIZON, ReachEpisode, check_horizon
-from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
+from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecEnvSpec, VecObs
 from morph.morphology import (
     MAX_LINKS,
     THETA_MAX,
@@ -147,6 +147,11 @@ class MultiMorphologyVectorEnv:
                 self._load(k, self._choices[k % len(self._choices)])
 
     # --- properties ------------------------------------------------------------------------------
+
+    @property
+    def data_spec(self) -> VecEnvSpec:
+        """The data contract of this env: token and global dims, ``n_max``, the action scale."""
+        return VecEnvSpec(TOKEN_DIM, GLOBAL_DIM, self.n_max, THETA_MAX)
 
     @property
     def morphologies(self) -> list[Morphology]:

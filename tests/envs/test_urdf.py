@@ -1,4 +1,4 @@
-"""Tests of morph.urdf: the chain template, its physics values, and the content-hash cache."""
+"""Tests of morph.envs.urdf: the chain template, its physics values, and the content-hash cache."""
 
 from __future__ import annotations
 
@@ -12,9 +12,8 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from morph import urdf
-from morph.morphology import MAX_LINKS, PAPER_ENVS, L, Morphology
-from morph.urdf import (
+from morph.envs import urdf
+from morph.envs.urdf import (
     FINGERTIP_MASS,
     LINK_DENSITY,
     LINK_RADIUS,
@@ -26,6 +25,7 @@ from morph.urdf import (
     render_urdf,
     urdf_path,
 )
+from morph.morphology import MAX_LINKS, PAPER_ENVS, L, Morphology
 
 
 @pytest.fixture(autouse=True)
