@@ -176,10 +176,9 @@ class ReplayBuffer:
             discount: ``[K]`` bootstrap discounts in ``[0, 1]``; required exactly when the buffer
                 was built with ``store_discount``.
         """
-        # Validation and padding run in NumPy: on arrays of a few arms a NumPy call costs about a
-        # microsecond, a torch call several (the whole add went from ~380 to ~60 us per K=1 step
-        # in `python -m morph.bench train`). Tensors from any device are accepted (copied to the
-        # host first).
+        # Validation and padding run in NumPy: on arrays of a few arms a NumPy call is several
+        # times cheaper than a torch call (docs/benchmarks.md, "What was done"). Tensors from any
+        # device are accepted (copied to the host first).
         tokens = self._float(obs.tokens, "obs.tokens")  # [K, N, F]
         if tokens.ndim != 3 or tokens.shape[2] != self.token_dim:
             raise ValueError(
@@ -300,8 +299,8 @@ class ReplayBuffer:
         if size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         idx = torch.randint(size, (batch_size,), generator=self._generator).to(self.device)  # [B]
-        # index_select rather than storage[idx]: the same rows, with less per-call work (68 -> 44
-        # us for a batch of 256 from 10 fields, measured on the 2-core build machine).
+        # index_select rather than storage[idx]: the same rows, with less per-call work
+        # (docs/benchmarks.md, "What was done").
         return Batch(*(torch.index_select(self._storage[name], 0, idx) for name in self._fields))
 
     def state_dict(self) -> dict[str, Any]:

@@ -179,10 +179,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 
 AUTO_COMPILE_MIN_STEPS: int = 20_000
-"""Shortest run that ``--compile`` auto compiles. Compiling the gru update takes 50-120 s with an
-empty inductor cache (3-5 s with a warm one) and saves 16-24 % of each update (5.6 ms on the
-AVX-512 build machine, 7.5 ms on an AVX2-only one; ``docs/benchmarks.md``, runs H and I): it pays
-for itself after about 10k steps, 14k on the slower CPU with the cache empty."""
+"""Shortest run that ``--compile`` auto compiles: compiling costs a one-off delay, which the
+cheaper updates repay within this many steps even with an empty inductor cache
+(``docs/benchmarks.md``, "Training throughput")."""
 
 
 def cxx_compiler() -> str | None:

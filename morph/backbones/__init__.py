@@ -12,8 +12,7 @@ Use::
 A new backbone is one new module with a class following :class:`~morph.backbones.base.Backbone`
 and one entry in :data:`BACKBONES`; the contract tests in ``tests/backbones/`` run on every entry.
 Entries are ``"module:Class"`` paths, imported on first use: a run of the ``gru`` does not pay the
-import of torch-geometric (2.8 s of a 5.9 s ``import morph.train`` on the build machine,
-``python -X importtime``).
+import of torch-geometric (most of the import time of ``morph.train``: ``python -X importtime``).
 """
 
 from __future__ import annotations

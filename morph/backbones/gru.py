@@ -17,11 +17,10 @@ input projections of all links are computed in one matrix product before the loo
 decoder's context, the same at every link, is projected once per arm instead of once per link; the
 gate arithmetic is PyTorch's GRU (checked against ``nn.GRU`` in ``tests/backbones/test_gru.py``)
 on the weights of an ``nn.GRUCell``. Unlike ``nn.GRU`` (no vmap batching rule) and ``nn.GRUCell``
-(a slow per-sample vmap fallback) it runs natively under :func:`torch.func.vmap`. Measured with
-``python -m morph.bench.backbones --threads 1 --cases gru:default --compare-gru`` (batch 256,
-N = 4, on the shared 2-core build machine): as an encoder it is as fast as ``nn.GRU`` (which would
-need real links first) and faster than an ``nn.GRUCell`` loop; as the decoder, projecting the
-context once makes it about 1.9x faster than an ``nn.GRUCell`` loop on ``[context, link]``.
+(a slow per-sample vmap fallback) it runs natively under :func:`torch.func.vmap`. As the decoder
+it projects the context once instead of feeding ``[context, link]`` to every step
+(``python -m morph.bench backbones --cases gru:default --compare-gru`` compares it with
+``nn.GRU`` and an ``nn.GRUCell`` loop; figures in ``docs/benchmarks.md``).
 
 ``trunk`` is the encoder GRU (the actor's) or the GRU (the critic's): the modules that read tokens.
 """
@@ -63,9 +62,8 @@ class GRUConfig:
     critic_layer_norm: bool = True
     """``LayerNorm`` after every hidden ``Linear`` of the critic's MLP (the actor's is unchanged),
     as in the LayerNorm critics of recent off-policy work: it bounds the features that a jump of
-    the TD targets (the first +250 success bonuses) can blow up. On by default: without it, success
-    on ``env4`` rose to 10-20 % and collapsed to 0-4 % once the first bonuses entered the buffer;
-    with it, the ``mlp`` reached 90 % at 55k steps (seed 0, ``docs/learning.md``)."""
+    the TD targets (the first +250 success bonuses) can blow up. On by default: without it, runs
+    on ``env4`` collapsed once the first bonuses entered the buffer (``docs/learning.md``)."""
     critic_batch_renorm: bool = False
     """Batch renormalisation instead, after every hidden ``Linear`` of the critic's MLP: the
     critics of CrossQ (``sac.critic_mode="crossq"``), which needs it (and

@@ -41,8 +41,7 @@ def make_mlp(
     width = in_dim
     for _ in range(n_layers):
         # In place: the Linear's output is not needed by its backward, so ReLU may overwrite it
-        # (one allocation and one pass over memory less per layer; about 3 % of a SAC update of
-        # the mlp backbone, measured with morph.bench train on the 2-core build machine).
+        # (one allocation and one pass over memory less per layer; docs/benchmarks.md).
         layers.append(nn.Linear(width, hidden))
         if layer_norm and batch_renorm:
             raise ValueError("make_mlp: choose layer_norm or batch_renorm, not both")

@@ -34,9 +34,8 @@ class MLPConfig:
     critic_layer_norm: bool = True
     """``LayerNorm`` after every hidden ``Linear`` of the critic's MLP (the actor's is unchanged),
     as in the LayerNorm critics of recent off-policy work: it bounds the features that a jump of
-    the TD targets (the first +250 success bonuses) can blow up. On by default: without it, success
-    on ``env4`` rose to 10-20 % and collapsed to 0-4 % once the first bonuses entered the buffer;
-    with it, the ``mlp`` reached 90 % at 55k steps (seed 0, ``docs/learning.md``)."""
+    the TD targets (the first +250 success bonuses) can blow up. On by default: without it, runs
+    on ``env4`` collapsed once the first bonuses entered the buffer (``docs/learning.md``)."""
     critic_batch_renorm: bool = False
     """Batch renormalisation instead, after every hidden ``Linear`` of the critic's MLP: the
     critics of CrossQ (``sac.critic_mode="crossq"``), which needs it (and

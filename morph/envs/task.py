@@ -6,9 +6,8 @@ both drive their arms through it, which is what makes them agree step for step.
 Chosen constants (the paper gives none; see ``docs/env.md``):
 
 * The goal is an axis-aligned square of side :data:`GOAL_SIZE` ``* reach`` (0.2 m for a 1 m
-  arm: "the size of the 2D space is proportionally scaled"). 0.2 rather than 0.1: with the same
-  seed and command (mlp, env4, 25k steps, ``sac.target_entropy_per_joint=-3``) the 0.1 goal gave
-  0 % deterministic success and 0.2 gave 20 %, and a CPU-sized budget must be able to learn it. Its centre is drawn uniformly by area
+  arm: "the size of the 2D space is proportionally scaled"). 0.2 rather than 0.1, which a
+  CPU-sized budget did not learn (``docs/learning.md``). Its centre is drawn uniformly by area
   in the annulus of radii ``[inner_reach + h, reach - h]`` where ``h = side / sqrt(2)`` is half the
   square's diagonal, so the whole square is reachable. Where that annulus is empty (a one-link
   arm, or one long link with short others) the centre sits on the middle radius
