@@ -46,6 +46,7 @@ from morph.config import FINETUNE_MODES, RunLayout, TrainConfig, apply_overrides
 from morph.envs import MultiMorphologyVectorEnv
 from morph.evaluation import EvalResult, evaluate_policy, format_table
 from morph.her import Hindsight
+from morph.hooks import NULL_HOOKS, TrainHooks
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
 from morph.morphology import THETA_MAX, Morphology
 from morph.nstep import NStepQueues
@@ -362,10 +363,19 @@ def finetune_sac_config(sac: SACConfig, config: TrainConfig) -> SACConfig:
 class Trainer:
     """Builds everything a run needs from its config, and runs the loop."""
 
-    def __init__(self, config: TrainConfig, run_dir: Path, *, progress: bool = True) -> None:
+    def __init__(
+        self,
+        config: TrainConfig,
+        run_dir: Path,
+        *,
+        progress: bool = True,
+        hooks: TrainHooks | None = None,
+    ) -> None:
         self.config = config
         self.run_dir = Path(run_dir)
         self.progress = progress
+        self.hooks = hooks if hooks is not None else NULL_HOOKS
+        """Sections and callbacks of the loop (:mod:`morph.hooks`); by default they do nothing."""
         backbone = get_backbone(config.backbone)
         if config.preset not in backbone.presets:
             raise ValueError(
@@ -660,17 +670,24 @@ class Trainer:
         t0 = time.perf_counter() - self.wall_time
         obs = self.obs
         assert obs is not None
+        hooks = self.hooks
         try:
             while self.step < cfg.total_steps and not self._out_of_time():
                 arms = list(self.env.morphologies)  # before the step: auto-reset may resample
-                actions = self._explore(obs)  # [K, N_max] unit
-                next_obs, reward, terminated, truncated, infos = self.env.step(actions * THETA_MAX)
+                with hooks.section("act"):
+                    actions = self._explore(obs)  # [K, N_max] unit
+                with hooks.section("env"):
+                    next_obs, reward, terminated, truncated, infos = self.env.step(
+                        actions * THETA_MAX
+                    )
                 done = terminated | truncated
                 stored_next = _where_done(done, obs.mask, infos.get("final_obs"), next_obs)
                 groups = np.array([self.layout.group_of(m) for m in arms], dtype=np.int64)
-                self._store(obs, actions, reward, stored_next, terminated, truncated, groups)
+                with hooks.section("buffer add"):
+                    self._store(obs, actions, reward, stored_next, terminated, truncated, groups)
                 if self.hindsight is not None:
-                    self._relabel(actions, stored_next, done, next_obs)
+                    with hooks.section("hindsight"):
+                        self._relabel(actions, stored_next, done, next_obs)
                 for i in np.flatnonzero(done):
                     episode = (float(infos["episode_return"][i]), bool(infos["is_success"][i]))
                     ep_stats[arms[i].label].append(episode)
@@ -681,7 +698,11 @@ class Trainer:
                 owed = updates_due(self.sac_config, self.step) - self.agent.num_updates
                 if len(self.buffer) >= self.sac_config.batch_size:
                     for _ in range(owed):
-                        stats = self.agent.update(self.buffer.sample(self.sac_config.batch_size))
+                        with hooks.section("buffer sample"):
+                            batch = self.buffer.sample(self.sac_config.batch_size)
+                        with hooks.section("update"):
+                            stats = self.agent.update(batch)
+                        hooks.on_update(self, stats)
                 self.wall_time = time.perf_counter() - t0
                 if self.step >= next_log:
                     now = time.perf_counter()
