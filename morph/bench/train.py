@@ -21,7 +21,7 @@ one gradient update per env step, the same number of steps and the same warm-up;
 target entropy -3, gamma 0.99, tau 0.005. SB3 runs ``SAC("MlpPolicy", gymnasium.make(
 "morph/PlanarReacher-v0", morphology="env4"))``; morph runs its real training loop,
 :class:`morph.train.Trainer` (a short run in a temporary directory), whose env, buffer and acting
-calls are wrapped in a :class:`morph.sac.timing.SectionTimer` and whose agent times the sections
+calls are wrapped in a :class:`morph.bench.timing.SectionTimer` and whose agent times the sections
 of its update. Rows with K arms make K updates per vector step (one per arm-step): the same work
 per transition.
 
@@ -72,12 +72,12 @@ from morph.backbones.base import BackboneSpec
 from morph.bench import output_path_error
 from morph.bench.backbones import bench_case, parse_case
 from morph.bench.gemm import gemm_floor_ms, record_gemms
+from morph.bench.timing import SectionTimer
 from morph.cli import HelpFormatter
 from morph.config import TrainConfig
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
 from morph.provenance import git_commit
 from morph.sac.config import MATMUL_PRECISIONS, SACConfig
-from morph.sac.timing import SectionTimer
 
 BENCH_ENV: str = "env4"
 """The arm every throughput row trains on (3 links of 0.25 m, no noise)."""

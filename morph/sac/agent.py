@@ -22,6 +22,7 @@ from torch import nn
 
 from morph.backbones.base import BackboneSpec
 from morph.buffer import Batch
+from morph.hooks import NULL_TIMER, Timer
 from morph.layout import VecObs
 from morph.sac import losses, networks, state
 from morph.sac.alpha import Alpha, make_alpha
@@ -30,7 +31,6 @@ from morph.sac.distributions import deterministic_action, sample_masked_tanh_gau
 from morph.sac.networks import FINETUNE_MODES, Networks
 from morph.sac.polyak import polyak_update
 from morph.sac.precision import matmul_precision
-from morph.sac.timing import NULL_TIMER, NullTimer, SectionTimer
 
 __all__ = ["FINETUNE_MODES", "SACAgent", "UpdateStats"]
 
@@ -110,9 +110,10 @@ class SACAgent:
         """Gradient updates done so far (restored by :meth:`load_state_dict`)."""
         self.finetune_mode = "full"
         self.actor_optimizer, self.critic_optimizer = self._build_optimizers()
-        self.timer: NullTimer | SectionTimer = NULL_TIMER
-        """Times the sections of :meth:`update` (``critic``, ``actor``, ``temperature``,
-        ``target update``) when set to a :class:`morph.sac.timing.SectionTimer`."""
+        self.timer: Timer = NULL_TIMER
+        """Labels the sections of :meth:`update` (``critic``, ``actor``, ``temperature``,
+        ``target update``; :mod:`morph.hooks`); does nothing unless a measuring timer is set,
+        e.g. :class:`morph.bench.timing.SectionTimer`."""
         if config.critic_mode == "crossq":
             networks.check_crossq_critics(self.critics[0], self.backbone_name)
             self.critics.eval()  # running statistics, except in the critic loss's joint pass

@@ -14,8 +14,9 @@ from sac.helpers import SPEC, LinkMLPBackbone, make_batch  # tests/sac/helpers.p
 
 from morph.bench import __main__ as dispatcher
 from morph.bench import train as train_bench
+from morph.bench.timing import SectionTimer
+from morph.hooks import AGENT_SECTIONS, NULL_TIMER
 from morph.sac import SACAgent
-from morph.sac.timing import NULL_TIMER, SectionTimer
 
 MIXED = [1, 2, 4, 3, 2, 4, 1, 3]
 
@@ -32,13 +33,13 @@ def test_section_labels_cost_nothing_unless_a_timer_is_set():
     agent = SACAgent(LinkMLPBackbone, SPEC, seed=0)
     assert agent.timer is NULL_TIMER
     assert NULL_TIMER.section("critic") is NULL_TIMER.section("actor")  # one shared no-op
-    agent.timer = SectionTimer()
+    timer = agent.timer = SectionTimer()
     agent.update(make_batch(MIXED, seed=0))
-    assert set(agent.timer.seconds) == {"critic", "actor", "temperature", "target update"}
-    assert all(v > 0 for v in agent.timer.seconds.values())
-    assert all(n == 1 for n in agent.timer.calls.values())
-    agent.timer.reset()
-    assert not agent.timer.seconds
+    assert set(timer.seconds) == set(AGENT_SECTIONS)
+    assert all(v > 0 for v in timer.seconds.values())
+    assert all(n == 1 for n in timer.calls.values())
+    timer.reset()
+    assert not timer.seconds
 
 
 # ---------------------------------------------------------------- the benchmark CLI

@@ -1,11 +1,10 @@
-"""Wall-clock time per labelled section of the training step, for the throughput benchmark.
+"""Wall-clock time per labelled section, for the throughput benchmarks.
 
-:class:`SACAgent` times the parts of its update with ``with self.timer.section("critic"):``. By
-default the timer is :data:`NULL_TIMER`, whose ``section`` returns one shared, reusable
-``contextlib.nullcontext``: no clock is read and nothing is recorded, so the labels cost a method
-call per section when nobody is measuring. ``python -m morph.bench train`` swaps in a
-:class:`SectionTimer` (``agent.timer = SectionTimer(agent.device)``) and wraps the trainer's env,
-buffer and acting calls in the same timer.
+:class:`SectionTimer` is a :class:`morph.hooks.Timer` that measures. ``python -m morph.bench
+train`` sets one as the SAC update's timer (``agent.timer = SectionTimer(device)``) and times the
+training loop's sections with the same one, through the trainer's hooks. The core's default,
+:data:`morph.hooks.NULL_TIMER`, records nothing; this class lives with the benchmarks so that the
+core holds no measuring code.
 
 On CUDA, :class:`SectionTimer` synchronises the device at each section boundary so that a section
 is charged for the kernels it launched (this serialises the host and the device: a timed run is
@@ -21,22 +20,6 @@ from collections.abc import Iterator
 
 import torch
 
-_NULL_CONTEXT = contextlib.nullcontext()
-
-
-class NullTimer:
-    """A timer that measures nothing (the agent's default)."""
-
-    enabled = False
-
-    def section(self, name: str) -> contextlib.AbstractContextManager[None]:
-        """A no-op context manager (the same object every call)."""
-        return _NULL_CONTEXT
-
-
-NULL_TIMER = NullTimer()
-"""The shared do-nothing timer."""
-
 
 class SectionTimer:
     """Accumulates wall-clock seconds and call counts per section label.
@@ -44,8 +27,6 @@ class SectionTimer:
     Args:
         device: the device whose work is being timed; CUDA is synchronised at section boundaries.
     """
-
-    enabled = True
 
     def __init__(self, device: torch.device | str = "cpu") -> None:
         self.device = torch.device(device)
