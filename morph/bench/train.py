@@ -20,9 +20,9 @@ one gradient update per env step, the same number of steps and the same warm-up;
 ``mlp`` use the same network (two hidden layers of 256), Adam at 3e-4, a learned temperature with
 target entropy -3, gamma 0.99, tau 0.005. SB3 runs ``SAC("MlpPolicy", gymnasium.make(
 "morph/PlanarReacher-v0", morphology="env4"))``; morph runs its real training loop,
-:class:`morph.train.Trainer` (a short run in a temporary directory), whose env, buffer and acting
-calls are wrapped in a :class:`morph.bench.timing.SectionTimer` and whose agent times the sections
-of its update. Rows with K arms make K updates per vector step (one per arm-step): the same work
+:class:`morph.train.Trainer` (a short run in a temporary directory), whose loop sections (env,
+act, buffer add, buffer sample, update: :mod:`morph.hooks`) and whose agent's update sections are
+timed by one :class:`morph.bench.timing.SectionTimer`, through the trainer's hooks. Rows with K arms make K updates per vector step (one per arm-step): the same work
 per transition.
 
 Printed per row: env steps/s after the first update (the median over the repeats; the rows of one
@@ -49,7 +49,6 @@ import argparse
 import contextlib
 import dataclasses
 import datetime
-import functools
 import json
 import os
 import platform
@@ -62,7 +61,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -75,9 +74,15 @@ from morph.bench.gemm import gemm_floor_ms, record_gemms
 from morph.bench.timing import SectionTimer
 from morph.cli import HelpFormatter
 from morph.config import TrainConfig
+from morph.hooks import LOOP_SECTIONS as ITERATION_SECTIONS
+from morph.hooks import TrainHooks
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
 from morph.provenance import git_commit
 from morph.sac.config import MATMUL_PRECISIONS, SACConfig
+
+if TYPE_CHECKING:
+    from morph.sac.agent import UpdateStats
+    from morph.train import Trainer
 
 BENCH_ENV: str = "env4"
 """The arm every throughput row trains on (3 links of 0.25 m, no noise)."""
@@ -92,7 +97,8 @@ MLP_AS_SB3: tuple[str, ...] = ("critic_layer_norm=false",)
 """Overrides that make morph's ``mlp`` default preset SB3's network (plain critics)."""
 
 LOOP_SECTIONS: tuple[str, ...] = ("env", "act", "buffer add", "buffer sample")
-"""Trainer-loop calls timed by the benchmark (wrapped from outside the loop)."""
+"""Sections of the trainer's loop (:mod:`morph.hooks`) reported per env step, in the breakdown's
+column order."""
 
 UPDATE_SECTIONS: tuple[str, ...] = ("critic", "actor", "temperature", "target update")
 """Sections timed inside :meth:`morph.sac.SACAgent.update`."""
@@ -163,15 +169,6 @@ def default_cases(args: argparse.Namespace) -> list[Case]:
 # --------------------------------------------------------------------------- morph rows
 
 
-def _timed(fn: Callable[..., Any], timer: SectionTimer, name: str) -> Callable[..., Any]:
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        with timer.section(name):
-            return fn(*args, **kwargs)
-
-    return wrapper
-
-
 def morph_train_config(
     case: Case, steps: int, learning_starts: int, seed: int, device: str
 ) -> TrainConfig:
@@ -202,62 +199,78 @@ def morph_train_config(
     )
 
 
+class WindowHooks(TrainHooks):
+    """The trainer's hooks in a morph row: every section timed, and the timed window.
+
+    All sections go to one :class:`SectionTimer` (the agent's update sections too, when it is
+    also the agent's timer). The window opens when the first loop iteration after the first
+    gradient update enters its first section (so the first update, which compiles in ``compile``
+    rows, stays out of it and is reported apart, as :attr:`first_update_s`): the timer is reset
+    then, and :attr:`s0` records the arm-steps done. It closes when the last update returns:
+    :attr:`t1` and :attr:`sections` are refreshed after every update inside it.
+    """
+
+    def __init__(self, timer: SectionTimer) -> None:
+        self.timer = timer
+        self.first_update_s: float | None = None
+        """Wall seconds of the first update (its compilation included)."""
+        self.t0: float | None = None
+        """``time.perf_counter()`` when the window opened; None before."""
+        self.s0 = 0
+        """Arm-steps done when the window opened."""
+        self.t1 = 0.0
+        """``time.perf_counter()`` at the end of the window's last update."""
+        self.updates = 0
+        """Updates inside the window."""
+        self.sections: dict[str, float] = {}
+        """Seconds per section inside the window, up to its last update."""
+        self._updated_at = 0  # arm-steps at the last update: the next iteration starts there
+
+    def section(self, name: str) -> contextlib.AbstractContextManager[None]:
+        if self.t0 is None and self.first_update_s is not None and name == ITERATION_SECTIONS[0]:
+            self.timer.reset()
+            self.t0, self.s0 = time.perf_counter(), self._updated_at
+        return self.timer.section(name)
+
+    def on_update(self, trainer: Trainer, stats: UpdateStats) -> None:
+        self._updated_at = trainer.step
+        if self.first_update_s is None:
+            self.first_update_s = self.timer.seconds["update"]  # the only update so far
+        if self.t0 is not None:
+            self.updates += 1
+            self.t1 = time.perf_counter()
+            self.sections = dict(self.timer.seconds)
+
+
 def run_morph(case: Case, steps: int, learning_starts: int, seed: int, device: str) -> dict:
     """Train one morph row with the real loop; rates and the per-step breakdown.
 
-    The timed window opens at the first env step after the first gradient update (so that the
-    first update, which compiles in ``compile`` rows, is reported apart, as ``first_update_s``)
-    and closes when the last update returns; its steps are ``steps - (arm-steps done when it
-    opens)``, each followed by one update per arm.
+    The loop's sections and the update's are timed through :class:`WindowHooks`; the window's
+    steps are ``steps - (arm-steps done when it opens)``, each followed by one update per arm.
     """
     from morph.train import Trainer  # the training loop (imported here: it pulls in tqdm etc.)
 
     config = morph_train_config(case, steps, learning_starts, seed, device)
+    timer = SectionTimer(device)
+    hooks = WindowHooks(timer)
     with tempfile.TemporaryDirectory(prefix="morph-bench-") as run_dir:
         with _quiet():
-            trainer = Trainer(config, Path(run_dir), progress=False)
-        timer = SectionTimer(trainer.agent.device)
-        window: dict[str, Any] = {"updates": 0}
-        env_step = _timed(trainer.env.step, timer, "env")
-
-        def step(actions: np.ndarray) -> Any:
-            if "t0" not in window and "first_update_s" in window:
-                timer.reset()
-                window.update(t0=time.perf_counter(), s0=trainer.step)
-            return env_step(actions)
-
-        update = trainer.agent.update
-
-        def timed_update(batch: Any) -> Any:
-            start = time.perf_counter()
-            with timer.section("update"):
-                stats = update(batch)
-            window.setdefault("first_update_s", time.perf_counter() - start)  # incl. compiling
-            if "t0" in window:
-                window["updates"] += 1
-                window.update(t1=time.perf_counter(), sections=dict(timer.seconds))
-            return stats
-
-        trainer.env.step = step  # type: ignore[method-assign]
-        trainer.buffer.add = _timed(trainer.buffer.add, timer, "buffer add")  # type: ignore[method-assign]
-        trainer.buffer.sample = _timed(trainer.buffer.sample, timer, "buffer sample")  # type: ignore[method-assign]
-        trainer.agent.act_np = _timed(trainer.agent.act_np, timer, "act")  # type: ignore[method-assign]
-        trainer.agent.update = timed_update  # type: ignore[method-assign]
-        trainer.agent.timer = timer
+            trainer = Trainer(config, Path(run_dir), progress=False, hooks=hooks)
+        trainer.agent.timer = timer  # the update's own sections, on the same clock
         build_start = time.perf_counter()
         with _quiet():
             trainer.run()
         run_s = time.perf_counter() - build_start
         updates = trainer.agent.num_updates
         counts = trainer.agent.parameter_counts()
-    if "t1" not in window:
+    if hooks.t0 is None or hooks.first_update_s is None or not hooks.updates:
         raise ValueError(
             f"no update ran: --steps ({steps}) must exceed --learning-starts ({learning_starts}) "
             f"and the buffer must reach the batch size ({BATCH_SIZE})"
         )
-    timed_steps = steps - window["s0"]
-    seconds = window["t1"] - window["t0"]
-    sections = window["sections"]
+    timed_steps = steps - hooks.s0
+    seconds = hooks.t1 - hooks.t0
+    sections = hooks.sections
     per_step = {name: 1e3 * sections.get(name, 0.0) / timed_steps for name in LOOP_SECTIONS}
     update_ms = 1e3 * sections.get("update", 0.0) / timed_steps
     inner = {name: 1e3 * sections.get(name, 0.0) / timed_steps for name in UPDATE_SECTIONS}
@@ -271,10 +284,10 @@ def run_morph(case: Case, steps: int, learning_starts: int, seed: int, device: s
         "steps_per_s": timed_steps / seconds,
         "timed_steps": timed_steps,
         "updates": updates,
-        "update_ms": 1e3 * sections.get("update", 0.0) / window["updates"],
+        "update_ms": 1e3 * sections.get("update", 0.0) / hooks.updates,
         "ms_per_step": per_step,
         "run_s": run_s,
-        "first_update_s": window["first_update_s"],
+        "first_update_s": hooks.first_update_s,
         "params": counts,
     }
 
