@@ -21,6 +21,7 @@ PARSERS: dict[str, str] = {
     "morph.bench env": "morph.bench.env",
     "morph.bench backbones": "morph.bench.backbones",
     "morph.bench train": "morph.bench.train",
+    "morph.bench update": "morph.bench.update",
     "analysis.report": "analysis.report",
 }
 """Command -> the module whose ``build_parser()`` makes its parser."""

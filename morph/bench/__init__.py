@@ -14,6 +14,7 @@ SUBCOMMANDS: dict[str, str] = {
     "env": "morph.bench.env",
     "backbones": "morph.bench.backbones",
     "train": "morph.bench.train",
+    "update": "morph.bench.update",
 }
 """Subcommand name -> module path (the module's ``main(argv)`` runs it)."""
 

@@ -384,8 +384,8 @@ def update_gemm_floor_ms(backbone: str, n_links: int) -> dict[str, float]:
     """The GEMM floor (:mod:`morph.bench.gemm`) of one eager SAC update of the row's networks, at
     batch 256 of full ``n_links``-link arms: ``{"float32": ms, "bfloat16": ms, "calls": n,
     "gflop": g}``."""
+    from morph.bench.update import synthetic_batch
     from morph.sac.agent import SACAgent
-    from morph.sac.benchmark import synthetic_batch
 
     _, _, config = parse_case(_row_case(backbone))
     spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=n_links)

@@ -8,8 +8,11 @@
 * :mod:`morph.sac.alpha`: the entropy temperature strategies;
 * :mod:`morph.sac.polyak`: target-network averaging;
 * :mod:`morph.sac.agent`: :class:`SACAgent` (acting, the update's orchestration, state);
-* :mod:`morph.sac.state`: whether a saved state fits an agent, upgrades of old states;
-* :mod:`morph.sac.benchmark`: ``python -m morph.sac.benchmark`` times an update and an act.
+* :mod:`morph.sac.state`: whether a saved state fits an agent, upgrades of old states.
+
+Measuring code is not part of the core: the agent labels its update's sections through
+:mod:`morph.hooks`, and ``python -m morph.bench update`` (:mod:`morph.bench.update`) times an
+update and an act.
 """
 
 from morph.sac import losses

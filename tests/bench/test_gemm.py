@@ -7,9 +7,9 @@ import torch
 
 from morph.backbones.base import BackboneSpec
 from morph.bench.gemm import Gemm, gemm_floor_ms, record_gemms, time_gemm_s
+from morph.bench.update import synthetic_batch
 from morph.layout import GLOBAL_DIM, TOKEN_DIM
 from morph.sac.agent import SACAgent
-from morph.sac.benchmark import synthetic_batch
 from morph.sac.config import SACConfig
 
 

@@ -1,11 +1,15 @@
-"""Time :meth:`SACAgent.update` and :meth:`SACAgent.act` on synthetic batches.
+"""Benchmark: the time of one SAC update and one act of the agent, on synthetic batches.
 
-Usage::
+Run ``python -m morph.bench update`` (``--help`` for every option), e.g.::
 
-    python -m morph.sac.benchmark --backbone gru --preset default --batch-size 256 --n-max 4
+    python -m morph.bench update --backbone gru --preset default --batch-size 256 --n-max 4
 
-Prints one line per measurement: the median and the interquartile range over ``--repeats`` timed
-calls, after ``--warmup`` untimed ones. Nothing here runs at import time.
+It isolates :class:`morph.sac.SACAgent` from the env and the replay buffer (``python -m
+morph.bench train`` times the whole training loop): the agent is updated on a random batch in the
+padded layout, with link counts uniform in ``1..n_max``, ``--warmup`` times untimed and then
+``--repeats`` times timed; likewise ``act`` on ``--num-envs`` observations. Prints one line per
+measurement: the median and the interquartile range of the timed calls. Nothing here runs at
+import time.
 """
 
 from __future__ import annotations
@@ -18,11 +22,13 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
+from morph.backbones import BACKBONES, get_backbone
 from morph.backbones.base import BackboneSpec
 from morph.buffer import Batch
+from morph.cli import HelpFormatter
 from morph.layout import GLOBAL_DIM, TOKEN_DIM
 from morph.sac.agent import SACAgent
-from morph.sac.config import SACConfig
+from morph.sac.config import ALPHA_MODES, SACConfig
 
 
 def synthetic_batch(
@@ -78,22 +84,8 @@ def _summary(name: str, times: list[float]) -> str:
     return f"{name}: median {med:.2f} ms (IQR {q1:.2f}-{q3:.2f} ms, n={len(times)})"
 
 
-def main(argv: Sequence[str] | None = None) -> list[str]:
-    """Run the benchmark; returns (and prints) the result lines."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--backbone", default="gru", help="registered backbone name")
-    p.add_argument("--preset", default="default", help="backbone preset")
-    p.add_argument("--batch-size", type=int, default=256)
-    p.add_argument("--n-max", type=int, default=4)
-    p.add_argument("--num-envs", type=int, default=16, help="K arms for the act() timing")
-    p.add_argument("--alpha-mode", default="auto-shared")
-    p.add_argument("--warmup", type=int, default=5)
-    p.add_argument("--repeats", type=int, default=30)
-    p.add_argument(
-        "--threads", type=int, default=None, help="torch.set_num_threads (default: keep)"
-    )
-    p.add_argument("--device", default="cpu")
-    args = p.parse_args(argv)
+def measure(args: argparse.Namespace) -> list[str]:
+    """Build the agent, time its update and its act; returns (and prints) the result lines."""
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
@@ -126,5 +118,60 @@ def main(argv: Sequence[str] | None = None) -> list[str]:
     return lines
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    p = argparse.ArgumentParser(
+        prog="python -m morph.bench update",
+        description=__doc__.splitlines()[0],
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument("--backbone", default="gru", help="registered backbone name")
+    p.add_argument("--preset", default="default", help="the backbone's size preset")
+    p.add_argument("--batch-size", type=int, default=256, help="transitions per update")
+    p.add_argument("--n-max", type=int, default=4, help="links per arm at most (padded layout)")
+    p.add_argument("--num-envs", type=int, default=16, help="K arms for the act() timing")
+    p.add_argument(
+        "--alpha-mode", default="auto-shared", choices=ALPHA_MODES, help="SACConfig.alpha_mode"
+    )
+    p.add_argument("--warmup", type=int, default=5, help="untimed calls before the timed ones")
+    p.add_argument("--repeats", type=int, default=30, help="timed calls (median and IQR)")
+    p.add_argument(
+        "--threads", type=int, default=None, help="torch.set_num_threads (default: keep)"
+    )
+    p.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
+    return p
+
+
+def _check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Refuse what would fail or time nothing, with one line (before any work)."""
+    if args.backbone not in BACKBONES:
+        p.error(f"unknown backbone {args.backbone!r}; registered: {', '.join(sorted(BACKBONES))}")
+    presets = get_backbone(args.backbone).presets
+    if args.preset not in presets:
+        p.error(
+            f"backbone {args.backbone!r} has no preset {args.preset!r}; presets: {', '.join(presets)}"
+        )
+    for name in ("batch_size", "n_max", "num_envs", "repeats"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be >= 1; got {getattr(args, name)}")
+    if args.warmup < 0:
+        p.error(f"--warmup must be >= 0; got {args.warmup}")
+    if args.threads is not None and args.threads < 1:
+        p.error(f"--threads must be >= 1; got {args.threads}")
+    if args.device not in ("cpu", "cuda") and not args.device.startswith("cuda:"):
+        p.error(f"--device must be cpu or cuda[:N]; got {args.device!r}")
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        p.error("--device cuda was asked for but torch.cuda.is_available() is False")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark (``python -m morph.bench update``); returns the exit status."""
+    p = build_parser()
+    args = p.parse_args(argv)
+    _check_args(p, args)
+    measure(args)
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

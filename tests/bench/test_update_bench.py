@@ -1,0 +1,46 @@
+"""``python -m morph.bench update`` runs end to end (no timing is asserted)."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from morph.bench import __main__ as dispatcher
+from morph.bench.update import main, synthetic_batch
+
+
+def test_update_benchmark_runs_and_reports_medians(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["update", "--backbone", "mlp", "--preset", "tiny", "--batch-size", "16"]
+    argv += ["--warmup", "1", "--repeats", "2", "--num-envs", "3"]
+    assert dispatcher.main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3
+    assert lines[0].startswith("mlp/tiny on cpu")
+    assert re.match(r"update: median [\d.]+ ms \(IQR .*n=2\), [\d.]+ updates/s", lines[1])
+    assert re.match(r"act \(K=3\): median [\d.]+ ms", lines[2])
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--backbone", "lstm"],
+        ["--backbone", "mlp", "--preset", "huge"],
+        ["--repeats", "0"],
+        ["--alpha-mode", "sometimes"],
+        ["--device", "tpu"],
+    ],
+)
+def test_bad_arguments_are_refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2 and "error:" in capsys.readouterr().err
+
+
+def test_synthetic_batch_follows_the_layout() -> None:
+    b = synthetic_batch(64, 5, seed=3)
+    n = b.mask.sum(-1)
+    assert n.min() >= 1 and n.max() <= 5
+    assert not (b.mask[:, 1:] & ~b.mask[:, :-1]).any()  # real links first
+    assert (b.tokens[~b.mask] == 0).all() and (b.actions[~b.mask] == 0).all()
+    assert (b.group == n - 1).all()
