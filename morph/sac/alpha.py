@@ -158,8 +158,9 @@ class AutoAlpha(Alpha):
             )
         else:
             # One row, present in every batch: lazy Adam would be plain Adam. A dense gradient
-            # and torch.optim.Adam make the temperature step about twice as cheap as a sparse
-            # gradient through SparseAdam (107 vs 230 us per update on the 2-core build machine).
+            # and torch.optim.Adam make the temperature step cheaper than a sparse gradient
+            # through SparseAdam (docs/benchmarks.md, "What was done, what was measured and
+            # dropped").
             self._table = nn.Embedding.from_pretrained(start, freeze=False, sparse=False)
             self.optimizer = torch.optim.Adam(self._table.parameters(), lr=lr, foreach=False)
 

@@ -88,9 +88,9 @@ class SACConfig:
     et al. and SB3) or ``"huber"`` (``F.huber_loss`` with :attr:`huber_delta`: quadratic within
     ``delta`` of the target, linear beyond, so one transition's gradient is at most ``delta``
     however far its target jumps). With plain critics, Huber kept the +250 success bonus from
-    collapsing learning (``mlp`` on ``env4``, seed 0: 60.5 % vs 0-4 % at 50-60k steps); the
-    LayerNorm critics of the default presets (``critic_layer_norm``) did better with MSE (91.5 %),
-    and worse with Huber (``docs/learning.md``)."""
+    collapsing learning; the LayerNorm critics of the default presets (``critic_layer_norm``)
+    learn better with MSE than with Huber, hence the default. Runs: ``docs/learning.md`` ("env4
+    from scratch, ``mlp`` (256×256): what fixed the collapse")."""
 
     critic_mode: CriticMode = "polyak"
     """How the TD target is bootstrapped. ``"polyak"``: from target critics that trail the
@@ -113,9 +113,10 @@ class SACConfig:
     ``torch.set_float32_matmul_precision`` for the duration of the call (and restored after):
     ``"highest"``, IEEE float32; ``"high"``, TF32 on CUDA; ``"medium"``, bfloat16 products
     accumulated in float32 (oneDNN on CPUs with AMX / AVX512-BF16, bf16 tensor cores on CUDA).
-    Tensors stay float32 either way. ``"medium"`` made the mlp's update 14 % faster (27 % with
-    ``compile``) and did not change what it learned; it does not help the other backbones (their
-    small products get slower in bf16). Figures: ``docs/benchmarks.md`` ("Training throughput")."""
+    Tensors stay float32 either way. ``"medium"`` makes the mlp's update faster (more so with
+    ``compile``) without changing what it learns; it does not help the other backbones (their
+    small products get slower in bf16). Figures: ``docs/benchmarks.md`` ("Training throughput":
+    "What was done, what was measured and dropped", and the "Learning check")."""
 
     n_step: int = 1
     """Bootstrap from the state ``n`` steps ahead (:mod:`morph.nstep`): a stored transition's
@@ -132,13 +133,15 @@ class SACConfig:
 
     compile: bool = False
     """Compile the update's two loss computations (critic, actor) with ``torch.compile`` at the
-    first update. Measured on the 2-core CPU build machine (``docs/benchmarks.md``, "Training
-    throughput"): gru -26 % per update, mlp -1 % (-16 % with ``matmul_precision="medium"``),
-    transformer none; compiling takes 24-48 s with an empty inductor cache, 2-3 s with a warm one.
-    Off by default here, where tests and short runs would pay the compilation and the gnn (whose
-    node count follows the batch's link counts) would recompile; ``morph.train`` turns it on for
-    long CPU runs of backbones that gain from it (``--compile`` auto: the gru), and records the
-    choice in the run's config so that a resumed run keeps it."""
+    first update, which then also pays for the compilation (far longer with an empty inductor
+    cache than with a warm one). It makes the gru's update faster, and the mlp's only with
+    ``matmul_precision="medium"``; it does not help the transformer. Figures:
+    ``docs/benchmarks.md`` ("Training throughput": "What was done, what was measured and
+    dropped", and "``--compile`` auto: the gru's update compiled by default"). Off by default
+    here, where tests and short runs would pay the compilation and the gnn (whose node count
+    follows the batch's link counts) would recompile; ``morph.train`` turns it on for long CPU
+    runs of backbones that gain from it (``--compile`` auto: the gru), and records the choice in
+    the run's config so that a resumed run keeps it."""
 
     def __post_init__(self) -> None:
         _check_real("gamma", self.gamma)

@@ -36,7 +36,8 @@ forward+backward time of the same networks at the same batch (actor fwd+bwd + 2 
 (:func:`morph.bench.train.floors.update_gemm_floor_ms`, :mod:`morph.bench.gemm`: its matrix
 products alone, timed in float32, in bfloat16 and each in its faster dtype) and the update time
 that 3x SB3's env steps/s would leave. The load average is printed before, after each run and at
-the end: the 2-core build machine is shared, so compare rows of one invocation.
+the end: other jobs on the machine slow runs down by different amounts, so compare rows of one
+invocation.
 
 ``--scaling`` adds env steps/s per backbone for one arm of N = 2, 4, 8, 16 links
 (:data:`morph.bench.train.cases.SCALING_LINKS`) and for K = 4 arms drawn from 1, 2 or 4 distinct
