@@ -8,7 +8,7 @@ The loop (explicit, one place):
 
 1. act: uniform random unit actions until ``sac.learning_starts`` arm-steps (or the pretrained
    policy when fine-tuning with ``--init-from``), then samples of the policy;
-2. step the K arms (actions scaled by ``THETA_MAX`` into radians); store the transitions, with
+2. step the K arms (actions scaled by the env's ``action_scale`` into radians); store the transitions, with
    ``final_obs`` as the next state of arms whose episode just ended;
 3. run the gradient updates owed (:func:`morph.sac.config.updates_due`, per arm-step);
 4. log, evaluate, checkpoint on their schedules.
@@ -48,8 +48,8 @@ from morph.envs import MultiMorphologyVectorEnv
 from morph.evaluation import EvalResult, evaluate_policy, format_table
 from morph.her import Hindsight
 from morph.hooks import NULL_HOOKS, TrainHooks
-from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs
-from morph.morphology import THETA_MAX, Morphology
+from morph.layout import VecObs
+from morph.morphology import Morphology
 from morph.nstep import NStepQueues
 from morph.progress import TrainingProgress
 from morph.run_dir import (
@@ -263,7 +263,14 @@ class Trainer:
         self.layout = layout
         if config.device.startswith("cuda") and not torch.cuda.is_available():
             raise ValueError("--device cuda was asked for but torch.cuda.is_available() is False")
-        self.spec = BackboneSpec(TOKEN_DIM, GLOBAL_DIM, layout.n_max)
+        train_arms = list(layout.train) if isinstance(layout.train, tuple) else layout.train
+        self.env = MultiMorphologyVectorEnv(
+            train_arms, num_envs=layout.num_envs, n_max=layout.n_max, seed=config.seed
+        )
+        data = self.env.data_spec  # the env's data contract: what the networks and buffer hold
+        self.action_scale = data.action_scale
+        """Radians per unit of the policy's actions."""
+        self.spec = BackboneSpec(data.token_dim, data.global_dim, data.n_max)
         self.agent = SACAgent(
             backbone,
             self.spec,
@@ -277,19 +284,15 @@ class Trainer:
         """What a fine-tune took from its pretrained agent (written to ``config.json``)."""
         if init is not None:
             self.carried = self._load_pretrained(init)
-        train_arms = list(layout.train) if isinstance(layout.train, tuple) else layout.train
-        self.env = MultiMorphologyVectorEnv(
-            train_arms, num_envs=layout.num_envs, n_max=layout.n_max, seed=config.seed
-        )
         # Every arm-step stores one transition, plus her_future_k relabelled copies of it.
         capacity = min(
             self.sac_config.buffer_size, config.total_steps * (1 + self.sac_config.her_future_k)
         )
         self.buffer = ReplayBuffer(
             capacity,
-            layout.n_max,
-            TOKEN_DIM,
-            GLOBAL_DIM,
+            data.n_max,
+            data.token_dim,
+            data.global_dim,
             device=config.device,
             seed=seeding.purpose_seed(config.seed, seeding.BUFFER),
             store_discount=self.sac_config.n_step > 1,
@@ -543,7 +546,7 @@ class Trainer:
                     actions = self._explore(obs)  # [K, N_max] unit
                 with hooks.section("env"):
                     next_obs, reward, terminated, truncated, infos = self.env.step(
-                        actions * THETA_MAX
+                        actions * self.action_scale
                     )
                 done = terminated | truncated
                 stored_next = _where_done(done, obs.mask, infos.get("final_obs"), next_obs)
