@@ -76,3 +76,19 @@ def test_formatter_leaves_a_stated_default_alone() -> None:
     assert "plain (default: 3)" in shown
     assert "computed (default: auto)" in shown and "None" not in shown
     assert "stated (default: five)" in shown and "(default: 5)" not in shown
+
+
+def test_train_help_states_the_sac_default_it_does_not_import() -> None:
+    from morph.sac import SACConfig
+    from morph.train import cli
+
+    assert cli.UPDATES_PER_STEP_DEFAULT == SACConfig().updates_per_step
+
+
+def test_train_help_imports_no_torch() -> None:
+    import subprocess
+    import sys
+
+    code = "import sys; from morph.train.cli import build_parser; build_parser().format_help(); "
+    code += "assert 'torch' not in sys.modules, 'torch imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)

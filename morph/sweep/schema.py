@@ -135,8 +135,8 @@ class TrainFlag:
 def train_flags() -> Mapping[str, TrainFlag]:
     """The flags a YAML may set, by name, in the order of ``morph.train``'s parser.
 
-    Read from :func:`morph.train.build_parser` itself (imported here, on first use, as it pulls in
-    torch), so that every training flag is accepted and no second list can fall behind: all but
+    Read from :func:`morph.train.build_parser` itself (generated from ``TrainConfig``'s fields), so
+    that every training flag is accepted and no second list can fall behind: all but
     ``--help``, ``--set`` (the YAML's ``set:``) and :data:`MANAGED_FLAGS`.
     """
     from morph.train import build_parser

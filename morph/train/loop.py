@@ -22,10 +22,7 @@ One process at a time works on a run directory (:mod:`morph.run_lock`).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import os
-import shutil
 import sys
 import time
 from collections import defaultdict
@@ -42,10 +39,9 @@ from morph.backbones import get_backbone
 from morph.backbones.base import BackboneSpec
 from morph.buffer import ReplayBuffer
 from morph.checkpoint import capture_rng_state, load_checkpoint, restore_rng_state, save_checkpoint
-from morph.cli import HelpFormatter, add_config_flags, config_values
 from morph.config import RunLayout, TrainConfig, apply_overrides
 from morph.envs import MultiMorphologyVectorEnv
-from morph.evaluation import EvalResult, evaluate_policy, format_table
+from morph.evaluation import EvalResult, evaluate_policy
 from morph.her import Hindsight
 from morph.hooks import NULL_HOOKS, TrainHooks
 from morph.layout import VecObs
@@ -60,158 +56,10 @@ from morph.run_dir import (
     METRICS_FILE,
     MetricsWriter,
     check_mirrors,
-    curve_gaps,
-    metric_steps,
     open_mirrors,
-    read_json,
-    temporary_files,
     write_eval_csv,
 )
-from morph.run_lock import RUN_IN_USE_EXIT_CODE, RunInUse, RunLock
 from morph.sac import SACAgent, SACConfig, updates_due
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The command-line interface: a flag per :class:`TrainConfig` field (its ``help`` and
-    default come from the field), plus the options of the invocation itself."""
-    p = argparse.ArgumentParser(
-        prog="python -m morph.train",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=HelpFormatter,
-    )
-    add_config_flags(p, TrainConfig)
-    p.add_argument(
-        "--run-dir",
-        type=Path,
-        default=None,
-        help="the run directory (default: runs/<backbone>-s<seed>-<time>)",
-    )
-    p.add_argument(
-        "--updates-per-step",
-        type=float,
-        default=None,
-        help="gradient updates per arm-step (default: sac.updates_per_step, "
-        f"{SACConfig.updates_per_step})",
-    )
-    p.add_argument(
-        "--compile",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="torch.compile the SAC update (sac.compile); default: auto, on for backbones that "
-        f"gain from it (gru) in CPU runs of at least {AUTO_COMPILE_MIN_STEPS} steps when a C++ "
-        "compiler is found, off otherwise",
-    )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a field of the SAC config (morph/sac/config.py) or of the backbone's "
-        "preset: sac.FIELD=V or backbone.FIELD=V (repeatable; default: none)",
-    )
-    p.add_argument(
-        "--tag",
-        dest="tags",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="label stored in config.json (repeatable; default: none)",
-    )
-    p.add_argument(
-        "--resume", action="store_true", help="continue the run in --run-dir from its checkpoint"
-    )
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="torch CPU threads (1 is fastest for these small networks)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p
-
-
-def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    """Turn parsed arguments into a :class:`TrainConfig` (with clear errors)."""
-    values = config_values(args, TrainConfig)
-    total_steps = values.get("total_steps", TrainConfig.total_steps)
-    sac_over: list[str] = []
-    bb_over: list[str] = []
-    derived: list[tuple[str, str]] = []
-    for item in args.overrides:
-        scope, dot, rest = item.partition(".")
-        if not dot or scope not in ("sac", "backbone"):
-            raise ValueError(f"--set {item!r}: expected sac.FIELD=VALUE or backbone.FIELD=VALUE")
-        (sac_over if scope == "sac" else bb_over).append(rest)
-    if args.updates_per_step is not None:
-        sac_over.append(f"updates_per_step={args.updates_per_step}")
-    explicit = [o for o in sac_over if o.partition("=")[0].strip() == "compile"]
-    if args.compile is not None:
-        if explicit:
-            raise ValueError(
-                f"--compile/--no-compile and --set sac.{explicit[0]}: give one of them"
-            )
-        sac_over.append(f"compile={str(args.compile).lower()}")
-    elif not explicit:
-        crossq = any(
-            o.partition("=")[0].strip() == "critic_mode" and "crossq" in o for o in sac_over
-        )  # (CrossQ's update is not compiled)
-        if not crossq and auto_compile(values["backbone"], total_steps, values["device"]):
-            # Recorded in the run's config, so that a resumed or extended run keeps the decision.
-            derived.append(("sac.compile", "true"))
-    tags = []
-    for item in args.tags:
-        key, eq, value = item.partition("=")
-        if not eq or not key:
-            raise ValueError(f"--tag {item!r}: expected KEY=VALUE")
-        tags.append((key, value))
-    init_from = values["init_from"]
-    if init_from is not None and Path(init_from).is_dir():
-        init_from = str(Path(init_from) / CHECKPOINT_FILE)
-    values.update(init_from=init_from, total_steps=total_steps)
-    values.setdefault("eval_at_start", init_from is not None)
-    return TrainConfig(
-        **values,
-        sac_overrides=tuple(sac_over),
-        backbone_overrides=tuple(bb_over),
-        tags=tuple(sorted(tags)),
-        derived=tuple(derived),
-    )
-
-
-AUTO_COMPILE_MIN_STEPS: int = 20_000
-"""Shortest run that ``--compile`` auto compiles: compiling costs a one-off delay, which the
-cheaper updates repay within this many steps even with an empty inductor cache
-(``docs/benchmarks.md``, "Training throughput")."""
-
-
-def cxx_compiler() -> str | None:
-    """The C++ compiler torch.compile's CPU backend would use (``$CXX``, else ``g++``, ``c++`` or
-    ``clang++`` on the PATH), or None."""
-    names = [os.environ["CXX"]] if os.environ.get("CXX") else ["g++", "c++", "clang++"]
-    for name in names:
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
-
-
-def auto_compile(backbone: str, total_steps: int, device: str) -> bool:
-    """Whether a run compiles its update when neither ``--compile`` nor ``--no-compile`` (nor
-    ``--set sac.compile=...``) is given: for a backbone whose class sets ``compile_by_default``,
-    on the CPU (where the gain was measured), for runs of at least :data:`AUTO_COMPILE_MIN_STEPS`
-    steps, on Linux or macOS with a C++ compiler (:func:`cxx_compiler`)."""
-    try:
-        by_default = get_backbone(backbone).compile_by_default
-    except ValueError:
-        return False  # an unknown backbone: the Trainer reports it
-    return (
-        by_default
-        and device == "cpu"
-        and total_steps >= AUTO_COMPILE_MIN_STEPS
-        and sys.platform in ("linux", "darwin")
-        and cxx_compiler() is not None
-    )
 
 
 def finetune_sac_config(sac: SACConfig, config: TrainConfig) -> SACConfig:
@@ -508,7 +356,7 @@ class Trainer:
                 "it off); the first update takes up to a minute",
                 flush=True,
             )
-        warnings = _run_warnings(cfg, self.sac_config, self.layout.num_envs)  # main prints them
+        warnings = run_warnings(cfg, self.sac_config, self.layout.num_envs)  # main prints them
         mirrors = open_mirrors(
             self.run_dir,
             tensorboard=cfg.tensorboard,
@@ -630,7 +478,7 @@ def _next_multiple(step: int, every: int) -> int:
     return (step // every + 1) * every if every > 0 else sys.maxsize
 
 
-def _run_warnings(config: TrainConfig, sac: SACConfig, num_envs: int) -> list[str]:
+def run_warnings(config: TrainConfig, sac: SACConfig, num_envs: int) -> list[str]:
     """What a run is asked to do that defeats its purpose: learn nothing, or be unresumable."""
     out = []
     if config.checkpoint_every == 0:
@@ -650,24 +498,6 @@ def _run_warnings(config: TrainConfig, sac: SACConfig, num_envs: int) -> list[st
             "raise --total-steps or lower --set sac.learning_starts=N"
         )
     return out
-
-
-def _check_metrics_cover(path: Path, step: int, max_gap: int) -> None:
-    """Refuse to resume at ``step`` when ``metrics.csv`` lacks rows the run logged before it.
-
-    A deleted or truncated file would otherwise go on from the checkpoint's step and leave the
-    run's curve silently partial. ``max_gap`` is the longest span a complete file has without a
-    row (:func:`morph.run_dir.curve_gaps`).
-    """
-    gaps = curve_gaps(metric_steps(path), step, max_gap)
-    if not gaps:
-        return
-    a, b = gaps[0]
-    what = f"has no rows between steps {a} and {b}" if path.exists() else "does not exist"
-    raise ValueError(
-        f"cannot resume: {path} {what}, but the checkpoint is at step {step} (the metrics were "
-        "deleted or truncated); restore that file, or start the run again in a new --run-dir"
-    )
 
 
 def _where_done(done: np.ndarray, mask: np.ndarray, final: VecObs | None, nxt: VecObs) -> VecObs:
@@ -708,137 +538,3 @@ def _eval_rows(results: list[EvalResult]) -> list[tuple[str, str, float]]:
         rows.append((r.morphology, "success_rate", r.success_rate))
         rows.append((r.morphology, "mean_return", r.mean_return))
     return rows
-
-
-def _default_run_dir(config: TrainConfig) -> Path:
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    return Path("runs") / f"{config.backbone}-s{config.seed}-{stamp}"
-
-
-def _extend(
-    run_dir: Path, config: TrainConfig, saved: dict[str, Any], total_steps: int
-) -> TrainConfig:
-    """The config of ``run_dir`` with a larger ``total_steps``, written back to its config.json.
-
-    The continuation is the run it would have been with that budget from the start: the
-    evaluations draw nothing from the training RNGs, and the replay buffer, which a run sizes to
-    ``min(sac.buffer_size, total_steps)``, grows without reordering. What differs: the old final
-    evaluation's rows stay in ``metrics.csv`` at the old last step.
-    """
-    if total_steps < config.total_steps:
-        raise ValueError(
-            f"--total-steps {total_steps} is below the run's {config.total_steps}: a run can be "
-            "extended, not shortened"
-        )
-    extended = dataclasses.replace(config, total_steps=total_steps)
-    atomic_write_json(
-        run_dir / CONFIG_FILE,
-        {
-            **saved,
-            **extended.to_json(),
-            "extended_from": [*saved.get("extended_from", []), config.total_steps],
-        },
-    )
-    (run_dir / DONE_FILE).unlink(missing_ok=True)
-    print(f"morph.train: extending {run_dir} from {config.total_steps} to {total_steps} steps")
-    return extended
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m morph.train``."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.resume and args.run_dir is None:
-        parser.error("--resume needs --run-dir")
-    if args.threads > 0:
-        torch.set_num_threads(args.threads)
-    try:
-        if args.resume:
-            run_dir = args.run_dir
-            if not run_dir.is_dir():
-                raise FileNotFoundError(f"{run_dir} is not a run directory: nothing to resume")
-            with RunLock(run_dir):
-                config = _resumed_config(args, run_dir)
-                if config is None:
-                    print(f"{run_dir} has already finished ({DONE_FILE} exists)")
-                    return 0
-                _remove_temporaries(run_dir)
-                trainer = Trainer(config, run_dir, progress=not args.no_progress)
-                _print_warnings(trainer)
-                results = trainer.run(resume=True)
-        else:
-            config = config_from_args(args)
-            run_dir = args.run_dir or _default_run_dir(config)
-            if run_dir.exists() and not run_dir.is_dir():
-                raise ValueError(f"--run-dir {run_dir} is a file; expected a directory")
-            trainer = Trainer(config, run_dir, progress=not args.no_progress)
-            # (a missing --wandb package is refused before the run directory is made)
-            check_mirrors(tensorboard=config.tensorboard, wandb=config.wandb)
-            run_dir.mkdir(parents=True, exist_ok=True)
-            with RunLock(run_dir):
-                if (run_dir / CONFIG_FILE).exists():
-                    raise ValueError(
-                        f"{run_dir} already holds a run; pass --resume to continue it, or "
-                        "choose another --run-dir"
-                    )
-                _remove_temporaries(run_dir)
-                _print_warnings(trainer)
-                results = trainer.run()
-    except RunInUse as err:
-        print(f"morph.train: {err}; skipped", file=sys.stderr)
-        return RUN_IN_USE_EXIT_CODE
-    except (ValueError, OSError) as err:
-        print(f"morph.train: error: {err}", file=sys.stderr)
-        return 2
-    print(f"\nFinal evaluation ({config.final_eval_episodes} episodes per morphology, seeds 0..):")
-    print(format_table(results))
-    print(f"run directory: {run_dir}")
-    return 0
-
-
-def _resumed_config(args: argparse.Namespace, run_dir: Path) -> TrainConfig | None:
-    """The config of the run in ``run_dir`` (extended to ``--total-steps``), or None when it has
-    finished; call it holding the run's lock."""
-    config_path = run_dir / CONFIG_FILE
-    saved = read_json(config_path)
-    names = set(TrainConfig.__dataclass_fields__)
-    try:
-        config = TrainConfig.from_json({k: v for k, v in saved.items() if k in names})
-    except ValueError as err:
-        raise ValueError(f"{config_path}: {err}") from None
-    checkpoint = run_dir / CHECKPOINT_FILE
-    if not checkpoint.exists():
-        raise ValueError(f"{run_dir} has no {CHECKPOINT_FILE} to resume from")
-    extending = args.total_steps is not None and args.total_steps != config.total_steps
-    if (run_dir / DONE_FILE).exists() and not extending:
-        return None
-    step = int(load_checkpoint(checkpoint, expected_backbone=config.backbone, mmap=True)["step"])
-    num_envs = RunLayout.from_config(config).num_envs
-    _check_metrics_cover(run_dir / METRICS_FILE, step, config.log_every + num_envs)
-    if extending:
-        config = _extend(run_dir, config, saved, args.total_steps)
-    return config
-
-
-def _print_warnings(trainer: Trainer) -> None:
-    """Print :func:`_run_warnings` to stderr (``done.json`` records them too)."""
-    for warning in _run_warnings(trainer.config, trainer.sac_config, trainer.layout.num_envs):
-        print(f"morph.train: WARNING: {warning}", file=sys.stderr, flush=True)
-
-
-def _remove_temporaries(run_dir: Path) -> None:
-    """Delete the temporary files of writes a killed run left (holding the run's lock)."""
-    found = temporary_files(run_dir)
-    size = sum(p.stat().st_size for p in found)
-    for path in found:
-        path.unlink(missing_ok=True)
-    if found:
-        print(
-            f"morph.train: removed {len(found)} temporary file(s) ({size / 1e6:.1f} MB) left "
-            f"in {run_dir} by an interrupted write: {', '.join(p.name for p in found)}",
-            flush=True,
-        )
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -19,6 +19,7 @@ from morph.backbones import BACKBONES
 from morph.checkpoint import load_checkpoint
 from morph.config import TrainConfig
 from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE, DONE_FILE, EVAL_FILE, METRICS_FILE
+from morph.train import cli as train_cli
 
 TINY = [
     "--preset", "tiny",
@@ -370,8 +371,8 @@ def test_auto_compile_is_a_derived_value_not_a_user_override(with_compiler) -> N
 
 @pytest.fixture
 def with_compiler(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(train, "cxx_compiler", lambda: "/usr/bin/g++")
-    monkeypatch.setattr(train.sys, "platform", "linux")
+    monkeypatch.setattr(train_cli, "cxx_compiler", lambda: "/usr/bin/g++")
+    monkeypatch.setattr(train_cli.sys, "platform", "linux")
 
 
 def test_auto_compile_decides_by_backbone_length_and_device(with_compiler) -> None:
@@ -386,7 +387,7 @@ def test_auto_compile_decides_by_backbone_length_and_device(with_compiler) -> No
 
 
 def test_auto_compile_needs_a_compiler(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(train, "cxx_compiler", lambda: None)
+    monkeypatch.setattr(train_cli, "cxx_compiler", lambda: None)
     assert _sac_overrides("--backbone", "gru") == ()
 
 
@@ -414,14 +415,14 @@ def test_a_resumed_run_keeps_its_compile_decision(
     """The auto decision is written into config.json as a derived value, which --resume rebuilds
     from: a run extended past a changed threshold still compiles."""
     monkeypatch.setattr(torch, "compile", lambda fn, **_: fn)  # the decision, not inductor
-    monkeypatch.setattr(train, "AUTO_COMPILE_MIN_STEPS", 200)
+    monkeypatch.setattr(train_cli, "AUTO_COMPILE_MIN_STEPS", 200)
     run = tmp_path / "run"
     assert _train(tmp_path, "--backbone", "gru", "--total-steps", "200", "--run-dir", str(run)) == 0
     saved = json.loads((run / CONFIG_FILE).read_text())
     assert saved["derived"] == {"sac.compile": "true"}
     assert not any("compile" in o for o in saved["sac_overrides"])
     assert "update is compiled" in capsys.readouterr().out
-    monkeypatch.setattr(train, "AUTO_COMPILE_MIN_STEPS", 10**9)
+    monkeypatch.setattr(train_cli, "AUTO_COMPILE_MIN_STEPS", 10**9)
     assert _train(tmp_path, "--resume", "--total-steps", "300", "--run-dir", str(run)) == 0
     assert "update is compiled" in capsys.readouterr().out
 

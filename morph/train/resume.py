@@ -1,0 +1,97 @@
+"""Resuming and extending a run from its directory (``--resume``, ``--resume --total-steps N``).
+
+A resumed run is rebuilt from its ``config.json`` and continues from its checkpoint; a
+``metrics.csv`` that lacks rows logged before that checkpoint (deleted, truncated) is refused, not
+continued. An extension rewrites ``config.json`` with the larger budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+from morph.atomic import atomic_write_json
+from morph.checkpoint import load_checkpoint
+from morph.config import RunLayout, TrainConfig
+from morph.run_dir import (
+    CHECKPOINT_FILE,
+    CONFIG_FILE,
+    DONE_FILE,
+    METRICS_FILE,
+    curve_gaps,
+    metric_steps,
+    read_json,
+)
+
+
+def check_metrics_cover(path: Path, step: int, max_gap: int) -> None:
+    """Refuse to resume at ``step`` when ``metrics.csv`` lacks rows the run logged before it.
+
+    A deleted or truncated file would otherwise go on from the checkpoint's step and leave the
+    run's curve silently partial. ``max_gap`` is the longest span a complete file has without a
+    row (:func:`morph.run_dir.curve_gaps`).
+    """
+    gaps = curve_gaps(metric_steps(path), step, max_gap)
+    if not gaps:
+        return
+    a, b = gaps[0]
+    what = f"has no rows between steps {a} and {b}" if path.exists() else "does not exist"
+    raise ValueError(
+        f"cannot resume: {path} {what}, but the checkpoint is at step {step} (the metrics were "
+        "deleted or truncated); restore that file, or start the run again in a new --run-dir"
+    )
+
+
+def extend(
+    run_dir: Path, config: TrainConfig, saved: dict[str, Any], total_steps: int
+) -> TrainConfig:
+    """The config of ``run_dir`` with a larger ``total_steps``, written back to its config.json.
+
+    The continuation is the run it would have been with that budget from the start: the
+    evaluations draw nothing from the training RNGs, and the replay buffer, which a run sizes to
+    ``min(sac.buffer_size, total_steps)``, grows without reordering. What differs: the old final
+    evaluation's rows stay in ``metrics.csv`` at the old last step.
+    """
+    if total_steps < config.total_steps:
+        raise ValueError(
+            f"--total-steps {total_steps} is below the run's {config.total_steps}: a run can be "
+            "extended, not shortened"
+        )
+    extended = dataclasses.replace(config, total_steps=total_steps)
+    atomic_write_json(
+        run_dir / CONFIG_FILE,
+        {
+            **saved,
+            **extended.to_json(),
+            "extended_from": [*saved.get("extended_from", []), config.total_steps],
+        },
+    )
+    (run_dir / DONE_FILE).unlink(missing_ok=True)
+    print(f"morph.train: extending {run_dir} from {config.total_steps} to {total_steps} steps")
+    return extended
+
+
+def resumed_config(args: argparse.Namespace, run_dir: Path) -> TrainConfig | None:
+    """The config of the run in ``run_dir`` (extended to ``--total-steps``), or None when it has
+    finished; call it holding the run's lock."""
+    config_path = run_dir / CONFIG_FILE
+    saved = read_json(config_path)
+    names = set(TrainConfig.__dataclass_fields__)
+    try:
+        config = TrainConfig.from_json({k: v for k, v in saved.items() if k in names})
+    except ValueError as err:
+        raise ValueError(f"{config_path}: {err}") from None
+    checkpoint = run_dir / CHECKPOINT_FILE
+    if not checkpoint.exists():
+        raise ValueError(f"{run_dir} has no {CHECKPOINT_FILE} to resume from")
+    extending = args.total_steps is not None and args.total_steps != config.total_steps
+    if (run_dir / DONE_FILE).exists() and not extending:
+        return None
+    step = int(load_checkpoint(checkpoint, expected_backbone=config.backbone, mmap=True)["step"])
+    num_envs = RunLayout.from_config(config).num_envs
+    check_metrics_cover(run_dir / METRICS_FILE, step, config.log_every + num_envs)
+    if extending:
+        config = extend(run_dir, config, saved, args.total_steps)
+    return config
