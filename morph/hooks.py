@@ -25,7 +25,7 @@ import contextlib
 from typing import TYPE_CHECKING, Protocol
 
 if TYPE_CHECKING:  # (type names only: morph.train imports this module)
-    from morph.sac.agent import UpdateStats
+    from morph.sac.stats import UpdateStats
     from morph.train import Trainer
 
 LOOP_SECTIONS: tuple[str, ...] = ("act", "env", "buffer add", "hindsight")

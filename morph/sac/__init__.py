@@ -8,7 +8,9 @@
 * :mod:`morph.sac.alpha`: the entropy temperature strategies;
 * :mod:`morph.sac.polyak`: target-network averaging;
 * :mod:`morph.sac.agent`: :class:`SACAgent` (acting, the update's orchestration, state);
-* :mod:`morph.sac.state`: whether a saved state fits an agent, upgrades of old states.
+* :mod:`morph.sac.state`: saving and restoring an agent, compatibility, upgrades of old states;
+* :mod:`morph.sac.stats`: what one update measured (:class:`UpdateStats`);
+* :mod:`morph.sac.precision`: the scoped float32 matmul precision.
 
 Measuring code is not part of the core: the agent labels its update's sections through
 :mod:`morph.hooks`, and ``python -m morph.bench update`` (:mod:`morph.bench.update`) times an
@@ -16,7 +18,7 @@ update and an act.
 """
 
 from morph.sac import losses
-from morph.sac.agent import FINETUNE_MODES, SACAgent, UpdateStats
+from morph.sac.agent import FINETUNE_MODES, SACAgent
 from morph.sac.alpha import Alpha, AutoAlpha, FixedAlpha, make_alpha
 from morph.sac.config import ALPHA_MODES, SACConfig, updates_due
 from morph.sac.distributions import (
@@ -28,6 +30,7 @@ from morph.sac.distributions import (
 from morph.sac.losses import ActorTerms, CriticTerms, target_entropy
 from morph.sac.networks import Networks
 from morph.sac.polyak import polyak_update
+from morph.sac.stats import UpdateStats
 
 __all__ = [
     "ALPHA_MODES",

@@ -5,15 +5,11 @@ draws the policy noise, looks up ``alpha`` per sample, steps the optimisers in S
 (critics, actor, temperature, then every ``target_update_interval`` updates the Polyak targets)
 and saves and restores all of it exactly. The networks, their fine-tune modes and the backbone
 lookup are in :mod:`morph.sac.networks`; what makes a saved state fit is in :mod:`morph.sac.state`.
-
-Statistics (:class:`UpdateStats`) stay tensors on the agent's device: converting to python floats
-forces a host-device synchronisation, so the trainer converts only the updates it logs
-(:meth:`UpdateStats.to_floats`, one synchronisation for all fields).
+The update's statistics are :class:`morph.sac.stats.UpdateStats` (tensors, not synchronised).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -31,29 +27,9 @@ from morph.sac.distributions import deterministic_action, sample_masked_tanh_gau
 from morph.sac.networks import FINETUNE_MODES, Networks
 from morph.sac.polyak import polyak_update
 from morph.sac.precision import matmul_precision
+from morph.sac.stats import UpdateStats
 
-__all__ = ["FINETUNE_MODES", "SACAgent", "UpdateStats"]
-
-
-@dataclass(frozen=True)
-class UpdateStats:
-    """What one :meth:`SACAgent.update` measured; tensors on the agent's device, not synced."""
-
-    critic_loss: torch.Tensor  # [] L(Q1, y) + L(Q2, y)
-    actor_loss: torch.Tensor  # [] mean(alpha log pi - min Q)
-    alpha: torch.Tensor  # [num_groups] temperature per group after the step
-    alpha_loss: torch.Tensor | None  # [] temperature loss; None with alpha_mode="fixed"
-    entropy: torch.Tensor  # [] mean over the batch of -log pi(a~|s) / n_real_joints
-    q_mean: torch.Tensor  # [] mean of Q_1(s, a) and Q_2(s, a) over the batch
-
-    def to_floats(self) -> tuple[dict[str, float], list[float]]:
-        """``({name: value} for the scalar fields, alpha per group)``, with one host sync."""
-        names = ["critic_loss", "actor_loss", "entropy", "q_mean"]
-        if self.alpha_loss is not None:
-            names.append("alpha_loss")
-        scalars = torch.stack([getattr(self, n).detach().float() for n in names])  # [S]
-        flat = torch.cat([scalars, self.alpha.detach().float().reshape(-1)]).tolist()
-        return dict(zip(names, flat[: len(names)], strict=True)), flat[len(names) :]
+__all__ = ["FINETUNE_MODES", "SACAgent"]
 
 
 class SACAgent:
@@ -95,7 +71,7 @@ class SACAgent:
         self.backbone_config = networks.resolve_backbone_config(self.backbone, backbone_config)
         self.spec, self.config, self.num_groups = spec, config, num_groups
         self.device = torch.device(device)
-        init_seed, sample_seed = _derive_seeds(seed)
+        init_seed, sample_seed = networks.derive_seeds(seed)
         self.nets: Networks = networks.build_networks(
             self.backbone, spec, self.backbone_config, self.device, init_seed
         )
@@ -307,9 +283,8 @@ class SACAgent:
                     f"{self.backbone_name!r} nothing to train (its output_layer has no parameters)"
                 )
         self._actor_params = actor_params
-        return _adam(actor_params, self.config.actor_lr), _adam(
-            critic_params, self.config.critic_lr
-        )
+        actor = networks.adam(actor_params, self.config.actor_lr)
+        return actor, networks.adam(critic_params, self.config.critic_lr)
 
     def parameter_counts(self) -> dict[str, int]:
         """Parameters of the actor and of ONE critic, in total and trainable (per the fine-tune
@@ -340,21 +315,3 @@ class SACAgent:
     ) -> SACAgent:
         """Rebuild an agent from :meth:`state_dict` alone (:func:`morph.sac.state.rebuild`)."""
         return state.rebuild(cls, saved, device=device, backbone=backbone)
-
-
-def _adam(params: list[nn.Parameter], lr: float) -> torch.optim.Optimizer:
-    """Adam with the fused kernel where the device supports it, else the multi-tensor one."""
-    try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
-    except (RuntimeError, ValueError):
-        return torch.optim.Adam(params, lr=lr, foreach=True)
-
-
-def _derive_seeds(seed: int | None) -> tuple[int | None, int | None]:
-    """Two independent 63-bit seeds (initialisation, sampling) from one, via a SeedSequence."""
-    if seed is None:
-        return None, None
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise ValueError(f"seed must be an int >= 0 or None; got {seed!r}")
-    words = np.random.SeedSequence(seed).generate_state(2, dtype=np.uint64)
-    return int(words[0] >> np.uint64(1)), int(words[1] >> np.uint64(1))

@@ -22,6 +22,7 @@ from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -156,3 +157,21 @@ def output_params(module: nn.Module, what: str, backbone: str) -> set[int]:
             "parameters (see morph.backbones.base)"
         )
     return ids
+
+
+def adam(params: list[nn.Parameter], lr: float) -> torch.optim.Optimizer:
+    """Adam with the fused kernel where the device supports it, else the multi-tensor one."""
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, ValueError):
+        return torch.optim.Adam(params, lr=lr, foreach=True)
+
+
+def derive_seeds(seed: int | None) -> tuple[int | None, int | None]:
+    """Two independent 63-bit seeds (initialisation, sampling) from one, via a SeedSequence."""
+    if seed is None:
+        return None, None
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ValueError(f"seed must be an int >= 0 or None; got {seed!r}")
+    words = np.random.SeedSequence(seed).generate_state(2, dtype=np.uint64)
+    return int(words[0] >> np.uint64(1)), int(words[1] >> np.uint64(1))

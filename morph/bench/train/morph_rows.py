@@ -29,7 +29,7 @@ from morph.hooks import LOOP_SECTIONS as ITERATION_SECTIONS
 from morph.hooks import TrainHooks
 
 if TYPE_CHECKING:
-    from morph.sac.agent import UpdateStats
+    from morph.sac.stats import UpdateStats
     from morph.train import Trainer
 
 

@@ -1,0 +1,33 @@
+"""What one SAC update measured (:class:`UpdateStats`).
+
+The fields stay tensors on the agent's device: converting to python floats forces a host-device
+synchronisation, so the trainer converts only the updates it logs (:meth:`UpdateStats.to_floats`,
+one synchronisation for all fields).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass(frozen=True)
+class UpdateStats:
+    """What one :meth:`SACAgent.update` measured; tensors on the agent's device, not synced."""
+
+    critic_loss: torch.Tensor  # [] L(Q1, y) + L(Q2, y)
+    actor_loss: torch.Tensor  # [] mean(alpha log pi - min Q)
+    alpha: torch.Tensor  # [num_groups] temperature per group after the step
+    alpha_loss: torch.Tensor | None  # [] temperature loss; None with alpha_mode="fixed"
+    entropy: torch.Tensor  # [] mean over the batch of -log pi(a~|s) / n_real_joints
+    q_mean: torch.Tensor  # [] mean of Q_1(s, a) and Q_2(s, a) over the batch
+
+    def to_floats(self) -> tuple[dict[str, float], list[float]]:
+        """``({name: value} for the scalar fields, alpha per group)``, with one host sync."""
+        names = ["critic_loss", "actor_loss", "entropy", "q_mean"]
+        if self.alpha_loss is not None:
+            names.append("alpha_loss")
+        scalars = torch.stack([getattr(self, n).detach().float() for n in names])  # [S]
+        flat = torch.cat([scalars, self.alpha.detach().float().reshape(-1)]).tolist()
+        return dict(zip(names, flat[: len(names)], strict=True)), flat[len(names) :]
