@@ -73,7 +73,7 @@ def load_checkpoint(
     """Read a checkpoint written by :func:`save_checkpoint`, on the CPU, with ``weights_only``.
 
     Args:
-        path: the checkpoint file.
+        path: the checkpoint file, or ``zoo:NAME`` (:mod:`morph.zoo`).
         expected_backbone: if given, the checkpoint's ``backbone`` must equal it.
         mmap: map the tensors' storage from the file instead of reading it (``torch.load``'s
             ``mmap``): a cheap look at the counters of a checkpoint with a large replay buffer.
@@ -83,6 +83,10 @@ def load_checkpoint(
         ValueError: if the file is truncated or corrupt, holds objects that ``weights_only``
             loading refuses, has no or an unknown ``format_version``, or is of another backbone.
     """
+    if str(path).startswith("zoo:"):  # a zoo entry's agent file (morph.zoo)
+        from morph.zoo import resolve
+
+        path = resolve(str(path))
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist (or is not a file)")

@@ -96,7 +96,8 @@ class TrainConfig:
     device: str = option("cpu", "cpu or cuda")
     init_from: str | None = option(
         None,
-        "checkpoint or run directory to fine-tune from (default: none, train from scratch)",
+        "checkpoint, agent file, run directory or zoo:NAME (python -m morph.zoo) to fine-tune "
+        "from (default: none, train from scratch)",
     )
     finetune: str = option(
         "full",

@@ -26,11 +26,12 @@ from morph.checkpoint import load_checkpoint
 from morph.cli import HelpFormatter
 from morph.config import split_specs
 from morph.evaluation import Policy, evaluate_policy, format_markdown, format_table, scripted_policy
-from morph.export import POLICY_FORMAT, policy_from_payload
+from morph.export import ACTING_FORMATS, policy_from_payload
 from morph.layout import VecObs
 from morph.morphology import MAX_LINKS, Morphology, parse_env_list
 from morph.run_dir import CHECKPOINT_FILE, write_eval_csv
 from morph.sac import SACAgent
+from morph.zoo import is_zoo
 
 
 def load_agent(path: Path, device: str = "cpu") -> tuple[SACAgent, dict]:
@@ -87,7 +88,7 @@ def _policy(source: Path, device: str, arms: list[Morphology]) -> tuple[Policy, 
         return scripted_policy, widest
     path = Path(source) / CHECKPOINT_FILE if Path(source).is_dir() else Path(source)
     data = load_checkpoint(path)
-    if data.get("kind") == POLICY_FORMAT:
+    if data.get("kind") in ACTING_FORMATS:
         backbone, n_max = data["backbone"], int(data["spec"]["n_max"])
         policy: Policy = policy_from_payload(data, device=device)
     else:
@@ -118,8 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "source",
         type=Path,
-        help=f"a run directory, a checkpoint or policy file, or '{SCRIPTED}' (the scripted "
-        "reference controller, no training)",
+        help=f"a run directory, a checkpoint, policy or agent file, zoo:NAME (python -m "
+        f"morph.zoo lists them), or '{SCRIPTED}' (the scripted reference controller, no training)",
     )
     p.add_argument(
         "--envs",
@@ -167,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
         policy, n_max = _policy(args.source, args.device, arms)
         if str(args.source) == SCRIPTED and args.out is None:
             raise ValueError(f"with source '{SCRIPTED}', give --out (there is no run directory)")
+        if args.out is None and is_zoo(args.source):  # not inside the installed package
+            args.out = Path(f"eval-{str(args.source)[len('zoo:') :]}.csv")
         out = (
             args.out if args.out is not None else default_out(args.source, [m.label for m in arms])
         )

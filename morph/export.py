@@ -1,10 +1,12 @@
-"""Policy-only files: ``python -m morph.export RUN_OR_CHECKPOINT --out policy.pt``.
+"""Policy and agent files: ``python -m morph.export RUN_OR_CHECKPOINT --out policy.pt``.
 
 A training checkpoint holds the actor, both critics, their targets, the optimisers, the replay
-buffer and every random state: megabytes to gigabytes. A policy file holds only what acting
-needs, the actor's weights and how to rebuild it (backbone, its config, the data sizes), written
-like a checkpoint (atomically, loadable with ``torch.load(weights_only=True)``), so a trained
-agent can be shared, committed beside its results, and loaded with :func:`load_policy` (also
+buffer and every random state: megabytes to gigabytes. A *policy file* holds only what acting
+needs, the actor's weights and how to rebuild it (backbone, its config, the data sizes); an
+*agent file* (``--with-critics``) adds the critics, their targets and the temperature, which is
+what a fine-tune starts from (``--init-from``). Both are written like a checkpoint (atomically,
+loadable with ``torch.load(weights_only=True)``), so a trained agent can be shared, committed
+beside its results or to the zoo (:mod:`morph.zoo`), and loaded with :func:`load_policy` (also
 ``morph.load_policy``), a callable on padded or flat observations.
 """
 
@@ -32,6 +34,12 @@ from morph.sac.distributions import deterministic_action
 POLICY_FORMAT: str = "morph-policy"
 """The ``kind`` of a policy file (a training checkpoint has none)."""
 
+AGENT_FORMAT: str = "morph-agent"
+"""The ``kind`` of an agent file: a policy file plus the critics, targets and temperature."""
+
+ACTING_FORMATS: tuple[str, ...] = (POLICY_FORMAT, AGENT_FORMAT)
+"""File kinds that :func:`policy_from_payload` reads the actor of directly."""
+
 Policy = Callable[[VecObs | np.ndarray], np.ndarray]
 """Observations -> deterministic actions: a padded :class:`VecObs` ``[K, N_max, ...]`` gives
 ``[K, N_max]``, a flat single-arm observation ``(4 N + 1,)`` (or ``[B, 4 N + 1]``) gives ``(N,)``
@@ -55,15 +63,39 @@ def policy_payload(ckpt: dict[str, Any], source: str) -> dict[str, Any]:
     }
 
 
-def export_policy(source: str | Path, out: str | Path) -> Path:
-    """Write the policy of ``source`` (a run directory or checkpoint) to ``out``; returns ``out``."""
+def agent_payload(ckpt: dict[str, Any], source: str) -> dict[str, Any]:
+    """The agent file's content: the policy file's, plus ``agent`` (the weights and temperature
+    a fine-tune loads, in a checkpoint's layout) and ``n_max``; no optimiser, buffer or RNG."""
+    agent = ckpt["agent"]
+
+    def cpu(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        return {k: v.detach().cpu().clone() for k, v in state.items()}
+
+    payload = policy_payload(ckpt, source)
+    payload["kind"] = AGENT_FORMAT
+    payload["n_max"] = int(ckpt.get("n_max", agent["spec"]["n_max"]))
+    payload["agent"] = {
+        **{k: agent[k] for k in ("backbone", "backbone_config", "spec", "sac_config")},
+        "num_groups": agent["num_groups"],
+        "actor": payload["actor"],
+        "critics": [cpu(c) for c in agent["critics"]],
+        "target_critics": [cpu(c) for c in agent["target_critics"]],
+        "alpha": {"mode": agent["alpha"]["mode"], "log_alpha": agent["alpha"]["log_alpha"]},
+    }
+    return payload
+
+
+def export_policy(source: str | Path, out: str | Path, *, with_critics: bool = False) -> Path:
+    """Write the policy (or, ``with_critics``, the agent file) of ``source`` (a run directory or
+    checkpoint) to ``out``; returns ``out``."""
     path = Path(source)
     if path.is_dir():
         path = path / CHECKPOINT_FILE
     ckpt = load_checkpoint(path)
-    if ckpt.get("kind") == POLICY_FORMAT:
-        raise ValueError(f"{path} is already a policy file")
-    save_checkpoint(out, policy_payload(ckpt, str(path)))
+    if ckpt.get("kind") in ACTING_FORMATS:
+        raise ValueError(f"{path} is already a {ckpt['kind']} file; export from a checkpoint")
+    make = agent_payload if with_critics else policy_payload
+    save_checkpoint(out, make(ckpt, str(path)))
     return Path(out)
 
 
@@ -94,7 +126,8 @@ def load_policy(path: str | Path, device: str = "cpu", *, radians: bool = False)
       and returns actions ``(N,)`` (or ``[B, N]``).
 
     Args:
-        path: a policy file (:func:`export_policy`), a checkpoint or a run directory.
+        path: a policy or agent file (:func:`export_policy`), a checkpoint, a run directory, or
+            ``zoo:NAME`` (:mod:`morph.zoo`).
         device: where the actor runs.
         radians: return radians (unit actions times :data:`morph.morphology.THETA_MAX`, what
             ``PlanarReacherEnv.step`` and ``MultiMorphologyVectorEnv.step`` take) instead of
@@ -105,7 +138,7 @@ def load_policy(path: str | Path, device: str = "cpu", *, radians: bool = False)
     if p.is_dir():
         p = p / CHECKPOINT_FILE
     data = load_checkpoint(p)
-    if data.get("kind") != POLICY_FORMAT:
+    if data.get("kind") not in ACTING_FORMATS:
         data = policy_payload(data, str(p))
     return policy_from_payload(data, device, radians=radians)
 
@@ -151,6 +184,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("source", type=Path, help="a run directory or a checkpoint file")
     p.add_argument("--out", type=Path, required=True, help="the policy file to write")
+    p.add_argument(
+        "--with-critics",
+        action="store_true",
+        help="write an agent file: the policy plus the critics, their targets and the "
+        "temperature, which a fine-tune (--init-from) can start from",
+    )
     return p
 
 
@@ -158,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m morph.export``."""
     args = build_parser().parse_args(argv)
     try:
-        out = export_policy(args.source, args.out)
+        out = export_policy(args.source, args.out, with_critics=args.with_critics)
     except (ValueError, FileNotFoundError) as err:
         print(f"morph.export: error: {err}", file=sys.stderr)
         return 2

@@ -38,16 +38,18 @@ def checkpoint_policy(path: Path, n_links: int) -> Policy:
     Raises:
         ValueError: if the agent code is not available or the file is not a checkpoint.
     """
-    path = Path(path)
+    from morph.zoo import resolve
+
+    path = resolve(path)  # zoo:NAME -> its agent file
     if not path.exists():
         raise ValueError(
             f"checkpoint {str(path)!r} does not exist; expected a run directory or file"
         )
     if path.is_file():
         from morph.checkpoint import load_checkpoint
-        from morph.export import POLICY_FORMAT, load_policy
+        from morph.export import ACTING_FORMATS, load_policy
 
-        if load_checkpoint(path).get("kind") == POLICY_FORMAT:
+        if load_checkpoint(path).get("kind") in ACTING_FORMATS:
             return load_policy(path, radians=True)  # flat [4N + 1] -> [N] radians
     try:
         from morph.evaluate import load_agent

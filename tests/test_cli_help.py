@@ -12,7 +12,8 @@ from morph.bench import SUBCOMMANDS
 from morph.cli import HelpFormatter
 
 PARSERS: dict[str, str] = {
-    "morph.train": "morph.train",
+    "morph.train": "morph.train.cli",
+    "morph.zoo": "morph.zoo.__main__",
     "morph.evaluate": "morph.evaluate",
     "morph.render": "morph.render",
     "morph.export": "morph.export",
