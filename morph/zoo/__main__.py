@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--root", type=Path, default=ZOO_DIR, help="the zoo folder (default: the package's zoo)"
     )
-    sub = p.add_subparsers(dest="command")
+    sub = p.add_subparsers(dest="command", help="add: add a finished run (default: list the zoo)")
     add = sub.add_parser(
         "add", help="add a finished run as an entry", formatter_class=HelpFormatter
     )
