@@ -15,19 +15,28 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from morph.cli import HelpFormatter
+from morph.config import split_specs
 from morph.envs.reacher import RENDER_SIZE
-from morph.envs.render import POLICIES, Policy, RolloutSummary, render_rollout
+from morph.envs.render import POLICIES, Policy, RolloutSummary, render_rollout, render_tiled
 from morph.envs.task import HORIZON
 from morph.layout import pad_flat_obs
-from morph.morphology import THETA_MAX, parse_spec
+from morph.morphology import THETA_MAX, Morphology, parse_spec
 
-__all__ = ["POLICIES", "Policy", "RolloutSummary", "checkpoint_policy", "main", "render_rollout"]
+__all__ = [
+    "POLICIES",
+    "Policy",
+    "RolloutSummary",
+    "checkpoint_policy",
+    "main",
+    "render_rollout",
+    "render_tiled",
+]
 
 
 def checkpoint_policy(path: Path, n_links: int) -> Policy:
@@ -79,7 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=HelpFormatter,
     )
     parser.add_argument(
-        "--morphology", required=True, help="the arm: a preset (env1 ... env9) or a spec string"
+        "--morphology",
+        required=True,
+        help="the arm: a preset (env1 ... env9) or a spec string; several, comma-separated, are "
+        "played side by side in one GIF",
     )
     parser.add_argument("--out", required=True, type=Path, help="the GIF to write")
     parser.add_argument(
@@ -107,6 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=2,
         help="keep every n-th step's frame (the first and last are always kept)",
     )
+    parser.add_argument(
+        "--overlay",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="annotate each frame: step, distance to the goal, hold count, success, a scale bar",
+    )
     return parser
 
 
@@ -115,27 +133,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        arm = parse_spec(args.morphology)
-        policy: str | Policy = args.policy
-        if args.checkpoint is not None:
-            policy = checkpoint_policy(args.checkpoint, arm.n_links)
-        summary = render_rollout(
-            arm,
-            args.out,
-            policy,
-            steps=args.steps,
-            seed=args.seed,
-            size=args.size,
-            fps=args.fps,
-            every=args.every,
+        arms = [parse_spec(spec) for spec in split_specs(args.morphology)]
+        if not arms:
+            raise ValueError("--morphology names no arm")
+        options = dict(
+            steps=args.steps, seed=args.seed, size=args.size, fps=args.fps, every=args.every
         )
+        if len(arms) == 1:
+            policy: str | Policy = args.policy
+            if args.checkpoint is not None:
+                policy = checkpoint_policy(args.checkpoint, arms[0].n_links)
+            summaries = [render_rollout(arms[0], args.out, policy, overlay=args.overlay, **options)]
+        else:
+            tiled: str | Callable[[Morphology], Policy] = args.policy
+            if args.checkpoint is not None:
+                checkpoint = args.checkpoint
+                tiled = lambda arm: checkpoint_policy(checkpoint, arm.n_links)  # noqa: E731
+            summaries = render_tiled(arms, args.out, tiled, overlay=args.overlay, **options)
     except (ValueError, OSError) as err:
         parser.error(str(err))
-    outcome = "success" if summary.success else "no success"
-    print(
-        f"wrote {summary.path} ({summary.frames} frames): {arm.label}, {summary.steps} steps, "
-        f"{outcome}, return {summary.episode_return:.1f}"
-    )
+    for arm, summary in zip(arms, summaries, strict=True):
+        outcome = "success" if summary.success else "no success"
+        print(
+            f"wrote {summary.path} ({summary.frames} frames): {arm.label}, {summary.steps} "
+            f"steps, {outcome}, return {summary.episode_return:.1f}"
+        )
     return 0
 
 

@@ -8,7 +8,8 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from morph.render import POLICIES, main, render_rollout
+from morph.envs.render import FrameInfo, annotate
+from morph.render import POLICIES, main, render_rollout, render_tiled
 
 
 @pytest.fixture(autouse=True)
@@ -33,7 +34,8 @@ def test_a_callable_policy_is_plugged_in(tmp_path: Path) -> None:
         seen.append(obs)
         return np.zeros(3, dtype=np.float32)
 
-    summary = render_rollout("env4", tmp_path / "still.gif", still, steps=7, size=32, every=1)
+    gif = tmp_path / "still.gif"
+    summary = render_rollout("env4", gif, still, steps=7, size=32, every=1, overlay=False)
     assert len(seen) == 7 and seen[0].shape == (13,)
     assert summary.frames == 8 and not summary.success
     frames = iio.imread(tmp_path / "still.gif", index=None)
@@ -133,3 +135,39 @@ def test_checkpoint_hook_renders_a_policy_file(tmp_path: Path) -> None:
         == 0
     )
     assert out.is_file()
+
+
+def test_frames_are_annotated_and_the_overlay_can_be_turned_off(tmp_path: Path) -> None:
+    plain, marked = tmp_path / "plain.gif", tmp_path / "marked.gif"
+    render_rollout("env4", plain, "scripted", steps=6, every=3, size=120, overlay=False)
+    render_rollout("env4", marked, "scripted", steps=6, every=3, size=120)
+    a, b = iio.imread(plain), iio.imread(marked)  # [T, H, W, 3]
+    assert a.shape == b.shape
+    differs = np.any(a != b, axis=-1)  # [T, H, W]
+    assert differs[:, :30, :40].any(axis=(1, 2)).all()  # the text, top left, on every frame
+    assert differs[:, -10:, :60].any(axis=(1, 2)).all()  # the scale bar, bottom left
+
+
+def test_the_annotation_states_the_frame_and_the_scale() -> None:
+    frame = np.full((120, 120, 3), 255, dtype=np.uint8)
+    info = FrameInfo(step=7, distance=0.25, hold=3, success=False, label="env4")
+    done = FrameInfo(step=7, distance=0.25, hold=50, success=True, label="env4")
+    plain, success = annotate(frame, info, 0.01), annotate(frame, done, 0.01)
+    assert not np.array_equal(plain, frame)
+    green = (success[..., 1] > 100) & (success[..., 0] < 80)  # the "success" line
+    assert green.any() and not ((plain[..., 1] > 100) & (plain[..., 0] < 80)).any()
+    # 1 cm per pixel, 120 px wide: the longest bar within 30 px is 25 cm = 25 px
+    bar = np.where((plain[-6] < 100).all(axis=-1))[0]
+    assert bar.min() == 4 and bar.max() - bar.min() == 25
+
+
+def test_several_morphologies_are_tiled_in_one_gif(tmp_path: Path) -> None:
+    out = tmp_path / "tiled.gif"
+    summaries = render_tiled(["1-1", "env4"], out, "scripted", steps=8, every=4, size=100)
+    frames = iio.imread(out)
+    assert frames.shape[1:] == (100, 2 * 100 + 2, 3)
+    assert len(frames) == max(s.frames for s in summaries) == summaries[0].frames
+    assert [s.steps for s in summaries] == [8, 8]
+    argv = ["--morphology", "1-1,env4", "--out", str(tmp_path / "cli.gif"), "--steps", "4"]
+    assert main([*argv, "--size", "80", "--no-overlay"]) == 0
+    assert iio.imread(tmp_path / "cli.gif").shape[2] == 2 * 80 + 2
