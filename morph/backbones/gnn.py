@@ -28,7 +28,7 @@ from typing import ClassVar
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torch_geometric.nn import MessagePassing, global_mean_pool
+from torch_geometric.nn import DenseGraphConv, MessagePassing, global_mean_pool
 from torch_geometric.utils import scatter
 
 from morph.backbones.base import BackboneSpec, check_config, check_inputs, check_positive
@@ -39,6 +39,7 @@ from morph.backbones.layers import (
     gru_step,
     link_position_features,
     make_mlp,
+    mask_links,
 )
 
 
@@ -54,6 +55,14 @@ class GNNConfig:
     """Hidden layers of the output MLPs (actor per node; critic on the pooled state or per node)."""
     q_aggregate: str = "mean"
     """``"mean"``: mean-pool node states, then an MLP to Q; ``"sum"``: per-node Q values, summed."""
+    graph: str = "dense"
+    """How the chain is executed (:data:`GRAPH_MODES`): ``"dense"`` keeps the padded ``[B, N, H]``
+    layout and passes messages with torch-geometric's :class:`~torch_geometric.nn.DenseGraphConv`
+    over ``[B, N, N]`` parent and child adjacencies (:func:`dense_chain`); ``"sparse"`` builds the
+    SMP-style flat graph of real links (:func:`chain_graph`) and runs :class:`ChainConv`. Both
+    compute the same function class (a message MLP over ``[source, target]`` per direction, a
+    GRU update); dense is faster for chains this short, where building the sparse graph and its
+    scatters costs more than the ``N x N`` products."""
     critic_layer_norm: bool = True
     """``LayerNorm`` after every hidden ``Linear`` of the critic's Q MLP (see
     :attr:`morph.backbones.mlp.MLPConfig.critic_layer_norm` for why it is on by default)."""
@@ -71,6 +80,12 @@ class GNNConfig:
             raise ValueError(f"head_layers must be an int >= 0; got {self.head_layers!r}")
         if self.q_aggregate not in Q_AGGREGATES:
             raise ValueError(f"q_aggregate must be one of {Q_AGGREGATES}; got {self.q_aggregate!r}")
+        if self.graph not in GRAPH_MODES:
+            raise ValueError(f"graph must be one of {GRAPH_MODES}; got {self.graph!r}")
+
+
+GRAPH_MODES: tuple[str, ...] = ("dense", "sparse")
+"""Accepted values of :attr:`GNNConfig.graph`."""
 
 
 def chain_graph(
@@ -177,6 +192,95 @@ def _node_features(
     return torch.cat((tokens[row, col], globals_[row], position[row, col]), dim=-1)
 
 
+def dense_chain(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The batch's chain adjacencies in the padded layout.
+
+    Args:
+        mask: ``[B, N]`` bool, True = real link.
+
+    Returns:
+        ``(down [B, N, N], up [B, N, N])`` float: ``down[b, i, j] = 1`` when real link ``j`` is
+        the parent of real link ``i`` (the previous real link of the row, even with padded slots
+        between them), so ``down @ h`` gives each link its parent's state; ``up`` is its
+        transpose (each link's child). Padded slots have no edges.
+    """
+    n = mask.shape[1]
+    slots = torch.arange(n, device=mask.device).expand_as(mask)  # [B, N]
+    last_real = torch.cummax(torch.where(mask, slots, -1), dim=1).values  # [B, N] <= i
+    parent = F.pad(last_real[:, :-1], (1, 0), value=-1)  # [B, N] last real slot < i
+    has_parent = mask & (parent >= 0)  # [B, N]
+    down = F.one_hot(parent.clamp(min=0), n).to(torch.get_default_dtype())  # [B, N, N]
+    down = down * has_parent.unsqueeze(-1)
+    return down, down.transpose(1, 2)
+
+
+class DenseChainConv(nn.Module):
+    """:class:`ChainConv` in the padded layout: the same messages and GRU update, dense.
+
+    A direction's message to link ``i`` from its neighbour ``j`` is ``W2 relu(W_rel h_j +
+    W_root h_i + b)`` (a one-hidden-layer MLP over ``[h_j, h_i]``, whose first layer is a
+    :class:`~torch_geometric.nn.DenseGraphConv` over that direction's adjacency), zero where there
+    is no such neighbour; the new state is ``GRUCell([from parent, from child], h)``.
+
+    Args:
+        hidden: node state size.
+    """
+
+    def __init__(self, hidden: int) -> None:
+        super().__init__()
+        self.parent_in = DenseGraphConv(hidden, hidden)
+        self.parent_out = nn.Linear(hidden, hidden)
+        self.child_in = DenseGraphConv(hidden, hidden)
+        self.child_out = nn.Linear(hidden, hidden)
+        self.update_cell = nn.GRUCell(2 * hidden, hidden)
+
+    def forward(
+        self, h: torch.Tensor, down: torch.Tensor, up: torch.Tensor, mask: torch.Tensor
+    ) -> torch.Tensor:
+        """New states ``[B, N, H]`` (0 at padded slots) from ``h [B, N, H]``."""
+        has_parent = down.sum(-1, keepdim=True)  # [B, N, 1] 1 where a parent exists
+        has_child = up.sum(-1, keepdim=True)  # [B, N, 1]
+        from_parent = self.parent_out(F.relu(self.parent_in(h, down))) * has_parent
+        from_child = self.child_out(F.relu(self.child_in(h, up))) * has_child  # [B, N, H]
+        messages = torch.cat((from_parent, from_child), dim=-1)  # [B, N, 2H]
+        gates = F.linear(messages, self.update_cell.weight_ih, self.update_cell.bias_ih)
+        x_rz, x_n = gates.split((2 * h.shape[-1], h.shape[-1]), dim=-1)
+        return mask_links(gru_step(self.update_cell, x_rz, x_n, h), mask)  # [B, N, H]
+
+
+class DenseChainEncoder(nn.Module):
+    """Embed node features, then ``rounds`` rounds of one shared :class:`DenseChainConv`."""
+
+    def __init__(self, in_dim: int, hidden: int, rounds: int) -> None:
+        super().__init__()
+        self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
+        self.conv = DenseChainConv(hidden)
+        self.rounds = rounds
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Node states ``[B, N, H]`` (0 at padded slots) from features ``x [B, N, in_dim]``."""
+        down, up = dense_chain(mask)
+        h = mask_links(self.embed(x), mask)  # [B, N, H]
+        for _ in range(self.rounds):
+            h = self.conv(h, down.to(h.dtype), up.to(h.dtype), mask)
+        return h
+
+
+def _dense_features(
+    tokens: torch.Tensor, mask: torch.Tensor, globals_: torch.Tensor
+) -> torch.Tensor:
+    """``[B, N, F + G + 2]``: token, the arm's globals and the link's position; 0 when padded."""
+    position = link_position_features(mask, tokens.dtype)  # [B, N, 2]
+    arm = globals_.unsqueeze(1).expand(-1, mask.shape[1], -1)  # [B, N, G]
+    return mask_links(torch.cat((tokens, arm, position), dim=-1), mask)
+
+
+def _encoder(in_dim: int, config: GNNConfig) -> nn.Module:
+    if config.graph == "dense":
+        return DenseChainEncoder(in_dim, config.hidden, config.rounds)
+    return ChainEncoder(in_dim, config.hidden, config.rounds)
+
+
 class GNNActor(nn.Module):
     """Chain-GNN actor: per-node ``(mean, log_std)`` scattered back into ``[B, N]``."""
 
@@ -185,7 +289,8 @@ class GNNActor(nn.Module):
         check_config(config, GNNConfig)
         self.spec = spec
         in_dim = spec.token_dim + spec.global_dim + POSITION_DIM
-        self.trunk = ChainEncoder(in_dim, config.hidden, config.rounds)
+        self.dense = config.graph == "dense"
+        self.trunk = _encoder(in_dim, config)
         self.head = make_mlp(config.hidden, config.hidden, config.head_layers, 2)
 
     @property
@@ -198,6 +303,10 @@ class GNNActor(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-link ``(mean [B, N], log_std [B, N])``; padded links get 0."""
         check_inputs(self.spec, tokens, mask, globals_)
+        if self.dense:
+            h = self.trunk(_dense_features(tokens, mask, globals_), mask)  # [B, N, H]
+            out = mask_links(self.head(h), mask)  # [B, N, 2]
+            return out[..., 0], out[..., 1]
         row, col, edge_index, edge_dir = chain_graph(mask)
         h = self.trunk(_node_features(tokens, mask, globals_, row, col), edge_index, edge_dir)
         out = self.head(h)  # [M, 2]
@@ -214,7 +323,8 @@ class GNNCritic(nn.Module):
         self.spec = spec
         self.q_aggregate = config.q_aggregate
         in_dim = spec.token_dim + spec.global_dim + POSITION_DIM + 1
-        self.trunk = ChainEncoder(in_dim, config.hidden, config.rounds)
+        self.dense = config.graph == "dense"
+        self.trunk = _encoder(in_dim, config)
         self.head = make_mlp(
             config.hidden,
             config.hidden,
@@ -238,6 +348,17 @@ class GNNCritic(nn.Module):
     ) -> torch.Tensor:
         """``q [B]``; see :mod:`morph.backbones.base`."""
         check_inputs(self.spec, tokens, mask, globals_, actions)
+        if self.dense:
+            x = torch.cat((_dense_features(tokens, mask, globals_), actions.unsqueeze(-1)), -1)
+            h = self.trunk(mask_links(x, mask), mask)  # [B, N, H], 0 at padded slots
+            real = mask.unsqueeze(-1).to(h.dtype)  # [B, N, 1]
+            if self.q_aggregate == "mean":
+                pooled = h.sum(1) / real.sum(1).clamp(min=1)  # [B, H]
+                return self.head(pooled).squeeze(-1)  # [B]
+            # per real node only (batch renormalisation must not see padded slots)
+            row = mask.nonzero(as_tuple=True)[0]  # [M]
+            values = self.head(h[mask]).squeeze(-1)  # [M]
+            return h.new_zeros(mask.shape[0]).index_add(0, row, values)  # [B]
         row, col, edge_index, edge_dir = chain_graph(mask)
         x = torch.cat(
             (_node_features(tokens, mask, globals_, row, col), actions[row, col].unsqueeze(-1)),

@@ -35,6 +35,8 @@ ATOL = 1e-10  # float64: only summation-order differences are allowed
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gru-bidirectional": ("gru", {"bidirectional": True}),
     "gnn-sum": ("gnn", {"q_aggregate": "sum"}),
+    "gnn-sparse": ("gnn", {"graph": "sparse"}),
+    "gnn-sparse-sum": ("gnn", {"graph": "sparse", "q_aggregate": "sum"}),
     "transformer-sum": ("transformer", {"q_aggregate": "sum"}),
     "transformer-learned": ("transformer", {"position": "learned"}),
     "mlp-plain-critic": ("mlp", {"critic_layer_norm": False}),
@@ -48,6 +50,15 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gnn-sum-crossq-critic": (
         "gnn",
         {"q_aggregate": "sum", "critic_layer_norm": False, "critic_batch_renorm": True},
+    ),
+    "gnn-sparse-sum-crossq-critic": (
+        "gnn",
+        {
+            "graph": "sparse",
+            "q_aggregate": "sum",
+            "critic_layer_norm": False,
+            "critic_batch_renorm": True,
+        },
     ),
 }
 

@@ -6,9 +6,18 @@ import dataclasses
 
 import pytest
 import torch
-from torch_geometric.nn import MessagePassing
+from torch_geometric.nn import DenseGraphConv, MessagePassing
 
-from morph.backbones.gnn import ChainConv, GNNBackbone, GNNConfig, _node_features, chain_graph
+from morph.backbones.gnn import (
+    GRAPH_MODES,
+    ChainConv,
+    DenseChainConv,
+    GNNBackbone,
+    GNNConfig,
+    _node_features,
+    chain_graph,
+    dense_chain,
+)
 
 from .batches import make_batch, make_spec
 
@@ -35,18 +44,22 @@ def test_chain_graph_of_single_links_has_no_edges() -> None:
     assert edge_index.shape == (2, 0) and edge_dir.shape == (0,)
 
 
+SPARSE = dataclasses.replace(GNNBackbone.presets["default"], graph="sparse")
+
+
 def test_layer_is_a_message_passing_module_shared_across_rounds() -> None:
-    actor = GNNBackbone.build_actor(make_spec(4), GNNBackbone.presets["default"])
+    actor = GNNBackbone.build_actor(make_spec(4), SPARSE)
     assert isinstance(actor.trunk.conv, ChainConv)
     assert isinstance(actor.trunk.conv, MessagePassing)
     assert sum(isinstance(m, ChainConv) for m in actor.modules()) == 1
     assert actor.trunk.rounds == GNNBackbone.presets["default"].rounds
 
 
+@pytest.mark.parametrize("graph", GRAPH_MODES)
 @pytest.mark.parametrize("rounds", [1, 2, 3])
-def test_information_travels_one_link_per_round(rounds: int) -> None:
+def test_information_travels_one_link_per_round(rounds: int, graph: str) -> None:
     """The base link's action depends on tokens up to ``rounds`` links away, and no further."""
-    config = dataclasses.replace(GNNBackbone.presets["tiny"], rounds=rounds)
+    config = dataclasses.replace(GNNBackbone.presets["tiny"], rounds=rounds, graph=graph)
     torch.manual_seed(0)
     actor = GNNBackbone.build_actor(make_spec(6), config).double()
     batch = make_batch([6], 6, seed=1)
@@ -86,7 +99,7 @@ def test_message_uses_the_mlp_of_its_direction() -> None:
 
 @pytest.mark.parametrize("q_aggregate", ["mean", "sum"])
 def test_q_aggregate(q_aggregate: str) -> None:
-    config = dataclasses.replace(GNNBackbone.presets["tiny"], q_aggregate=q_aggregate)
+    config = dataclasses.replace(SPARSE, hidden=8, rounds=2, q_aggregate=q_aggregate)
     torch.manual_seed(4)
     critic = GNNBackbone.build_critic(make_spec(5), config).double()
     batch = make_batch([5, 2], 5, seed=5)
@@ -120,3 +133,64 @@ def test_q_aggregate(q_aggregate: str) -> None:
 def test_config_is_validated(overrides: dict[str, object], message: str) -> None:
     with pytest.raises(ValueError, match=message):
         GNNConfig(**overrides)  # type: ignore[arg-type]
+
+
+def test_dense_adjacency_is_the_chain_graph() -> None:
+    mask = torch.tensor([[True, True, True, False], [True, False, False, False],
+                         [True, False, True, True]])  # fmt: skip
+    down, up = dense_chain(mask)
+    row, col, edge_index, edge_dir = chain_graph(mask)
+    expected = torch.zeros(3, 4, 4)
+    for (src, dst), d in zip(edge_index.t().tolist(), edge_dir.tolist(), strict=True):
+        if d == 0:  # parent -> child: the child (target) row reads the parent (source) column
+            expected[row[dst], col[dst], col[src]] = 1.0
+    torch.testing.assert_close(down, expected)
+    torch.testing.assert_close(up, expected.transpose(1, 2))
+
+
+def test_the_dense_layer_is_torch_geometric_and_shared_across_rounds() -> None:
+    actor = GNNBackbone.build_actor(make_spec(4), GNNBackbone.presets["default"])
+    assert isinstance(actor.trunk.conv, DenseChainConv)
+    assert sum(isinstance(m, DenseGraphConv) for m in actor.modules()) == 2  # one per direction
+    assert sum(isinstance(m, DenseChainConv) for m in actor.modules()) == 1
+
+
+def _copy_sparse_into_dense(sparse: torch.nn.Module, dense: torch.nn.Module) -> None:
+    """Give the dense model the sparse one's function: the same embedding, heads and GRU; each
+    direction's first message layer ``W [h_src, h_tgt] + b`` split into ``W_rel h_src + b`` and
+    ``W_root h_tgt``."""
+    dense.load_state_dict(
+        {k: v for k, v in sparse.state_dict().items() if not k.startswith("trunk.conv.from_")},
+        strict=False,
+    )
+    conv_s, conv_d = sparse.trunk.conv, dense.trunk.conv
+    with torch.no_grad():
+        for mlp, first, last in ((conv_s.from_parent, conv_d.parent_in, conv_d.parent_out),
+                                 (conv_s.from_child, conv_d.child_in, conv_d.child_out)):  # fmt: skip
+            hidden = last.in_features
+            first.lin_rel.weight.copy_(mlp[0].weight[:, :hidden])
+            first.lin_rel.bias.copy_(mlp[0].bias)
+            first.lin_root.weight.copy_(mlp[0].weight[:, hidden:])
+            last.weight.copy_(mlp[2].weight)
+            last.bias.copy_(mlp[2].bias)
+
+
+@pytest.mark.parametrize("q_aggregate", ["mean", "sum"])
+def test_dense_and_sparse_compute_the_same_function(q_aggregate: str) -> None:
+    spec = make_spec(5)
+    base = dataclasses.replace(GNNBackbone.presets["tiny"], rounds=3, q_aggregate=q_aggregate)
+    batch = make_batch([1, 3, 5, 2], 5, seed=4)
+    mask = batch.mask.clone()
+    mask[2] = torch.tensor([True, False, True, True, False])  # a gap between real links
+    for build in (GNNBackbone.build_actor, GNNBackbone.build_critic):
+        torch.manual_seed(0)
+        sparse = build(spec, dataclasses.replace(base, graph="sparse")).double()
+        dense = build(spec, dataclasses.replace(base, graph="dense")).double()
+        _copy_sparse_into_dense(sparse, dense)
+        args = (batch.tokens, mask, batch.globals_)
+        if build is GNNBackbone.build_critic:
+            args = (*args, batch.actions)
+        out_s, out_d = sparse(*args), dense(*args)
+        for a, b in zip(out_s if isinstance(out_s, tuple) else (out_s,),
+                        out_d if isinstance(out_d, tuple) else (out_d,), strict=True):  # fmt: skip
+            torch.testing.assert_close(b, a, rtol=1e-10, atol=1e-10)

@@ -71,13 +71,23 @@ class Case:
     """``SACConfig.compile`` (morph only)."""
     envs: tuple[str, ...] = (BENCH_ENV,)
     """Training morphologies (morph only; SB3 always trains on :data:`BENCH_ENV`)."""
+    overrides: tuple[str, ...] = ()
+    """``FIELD=VALUE`` changes to the backbone's default preset (a variant's row)."""
+
+    @classmethod
+    def of(cls, row: str, **fields: object) -> Case:
+        """The case of a ``--backbones`` item: ``NAME`` or ``NAME:FIELD=VALUE[:FIELD=VALUE...]``
+        (e.g. ``gnn:graph=sparse``), with the other ``fields`` as given."""
+        name, *overrides = row.split(":")
+        return cls(name, overrides=tuple(overrides), **fields)  # type: ignore[arg-type]
 
     @property
     def label(self) -> str:
-        """Row label, e.g. ``morph mlp K=4 bf16``."""
+        """Row label, e.g. ``morph mlp K=4 bf16`` or ``morph gnn[graph=sparse] K=1``."""
         if self.backbone == "sb3":
             return "sb3 mlp"
-        parts = [f"morph {self.backbone}", f"K={self.arms}"]
+        variant = f"[{','.join(self.overrides)}]" if self.overrides else ""
+        parts = [f"morph {self.backbone}{variant}", f"K={self.arms}"]
         if self.precision != "highest":
             parts.append({"medium": "bf16", "high": "tf32"}[self.precision])
         if self.compile:
@@ -91,13 +101,13 @@ def default_cases(args: argparse.Namespace) -> list[Case]:
     """The rows of one repeat, in the order they run."""
     cases: list[Case] = [Case("sb3")] if args.sb3 else []
     for name in args.backbones:
-        cases.append(Case(name))
+        cases.append(Case.of(name))
         if args.bf16:
-            cases.append(Case(name, precision="medium"))
+            cases.append(Case.of(name, precision="medium"))
         if args.compile:
-            cases.append(Case(name, compile=True))
+            cases.append(Case.of(name, compile=True))
         if args.bf16 and args.compile:
-            cases.append(Case(name, precision="medium", compile=True))
+            cases.append(Case.of(name, precision="medium", compile=True))
     if "mlp" in args.backbones:
         cases += [Case("mlp", arms=k) for k in args.arms if k != 1]
     return cases
@@ -129,5 +139,5 @@ def morph_train_config(
             f"compile={str(case.compile).lower()}",
         ),
         # SB3's network: the mlp's critic without the LayerNorm of its default preset.
-        backbone_overrides=MLP_AS_SB3 if case.backbone == "mlp" else (),
+        backbone_overrides=(*(MLP_AS_SB3 if case.backbone == "mlp" else ()), *case.overrides),
     )

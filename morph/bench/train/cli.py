@@ -84,10 +84,17 @@ def _csv(kind: Callable[[str], Any]) -> Callable[[str], list[Any]]:
     return parse
 
 
-def _backbone(name: str) -> str:
+def _backbone(row: str) -> str:
+    """A ``--backbones`` item, checked: ``NAME`` or ``NAME:FIELD=VALUE[:...]`` (a variant)."""
+    name, *overrides = row.split(":")
     if name not in BACKBONES:
         raise ValueError(f"unknown backbone {name!r}; registered: {', '.join(sorted(BACKBONES))}")
-    return name
+    if overrides:
+        from morph.backbones import get_preset
+        from morph.config import apply_overrides
+
+        apply_overrides(get_preset(name), overrides, "backbone")  # a bad field fails here
+    return row
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -103,7 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--backbones",
         type=_csv(_backbone),
         default=list(BACKBONES),
-        help=f"morph rows, comma-separated (default: {','.join(BACKBONES)})",
+        help="morph rows, comma-separated: NAME, or NAME:FIELD=VALUE[:FIELD=VALUE] for a variant "
+        f"of its default preset, e.g. gnn:graph=sparse (default: {','.join(BACKBONES)})",
     )
     p.add_argument("--sb3", action=argparse.BooleanOptionalAction, default=True, help="SB3 row")
     p.add_argument(

@@ -88,12 +88,12 @@ def scaling(args: argparse.Namespace) -> dict[str, Any]:
     for _ in range(args.repeats):
         for name in args.backbones:
             for n in SCALING_LINKS:
-                case = Case(name, envs=("-".join(["1"] * n),))
+                case = Case.of(name, envs=("-".join(["1"] * n),))
                 r = run_morph(case, steps, args.scaling_learning_starts, args.seed, args.device)
                 by_links[name][n].append(r["steps_per_s"])
                 print(f"  {name:<12} N={n:<3} K=1  {r['steps_per_s']:8.1f} env steps/s", flush=True)
             for mix in SCALING_MIXES:
-                case = Case(name, arms=SCALING_ARMS, envs=mix)
+                case = Case.of(name, arms=SCALING_ARMS, envs=mix)
                 r = run_morph(case, steps, args.scaling_learning_starts, args.seed, args.device)
                 by_mix[name][len(mix)].append(r["steps_per_s"])
                 print(
