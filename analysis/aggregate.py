@@ -23,21 +23,28 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from rliable import library as rly
-from rliable import metrics
 
 from analysis.load import RunTable
 
 TASK_KEYS: tuple[str, ...] = ("experiment", "stage", "condition", "variant", "morphology")
 """Columns that identify one task (``variant``: which group of seeds, :mod:`analysis.load`)."""
 
-AGGREGATES: Mapping[str, object] = {
-    "IQM": metrics.aggregate_iqm,
-    "Median": metrics.aggregate_median,
-    "Mean": metrics.aggregate_mean,
-    "Optimality gap": functools.partial(metrics.aggregate_optimality_gap, gamma=100.0),
-}
-"""rliable aggregate functions reported, by name (optimality gap below 100 %: lower is better)."""
+AGGREGATES: tuple[str, ...] = ("IQM", "Median", "Mean", "Optimality gap")
+"""rliable aggregates reported, by name (optimality gap below 100 %: lower is better)."""
+
+
+def aggregate_functions() -> dict[str, object]:
+    """rliable's function of each of :data:`AGGREGATES` (rliable is imported here, on first use,
+    as it pulls in arch and scipy: the report's ``--help`` stays quick)."""
+    from rliable import metrics
+
+    return {
+        "IQM": metrics.aggregate_iqm,
+        "Median": metrics.aggregate_median,
+        "Mean": metrics.aggregate_mean,
+        "Optimality gap": functools.partial(metrics.aggregate_optimality_gap, gamma=100.0),
+    }
+
 
 DEFAULT_REPS: int = 2_000
 """Bootstrap replications of ``python -m analysis.report`` (``--reps``)."""
@@ -128,7 +135,9 @@ def aggregate_intervals(
         point and interval dictionaries (for ``plot_utils.plot_interval_estimates``); a group of
         one run has NaN bounds in both.
     """
-    funcs = list(AGGREGATES.values())
+    from rliable import library as rly
+
+    funcs = list(aggregate_functions().values())
 
     def aggregate(x: np.ndarray) -> np.ndarray:
         return np.array([f(x) for f in funcs])  # type: ignore[operator]
@@ -165,6 +174,9 @@ def improvement_probabilities(
         A table (x, y, probability, ci_low, ci_high, n_x, n_y) and rliable's dictionaries keyed
         ``"X,Y"``; a pair with a group of one run has NaN bounds.
     """
+    from rliable import library as rly
+    from rliable import metrics
+
     pairs = {
         f"{x},{y}": (scores[x], scores[y]) for x, y in itertools.combinations(sorted(scores), 2)
     }
@@ -212,6 +224,8 @@ def performance_profiles(
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Score-distribution performance profiles at ``taus`` with 95 % bands (rliable); a group of
     one run has no band (it is left out of the second dictionary)."""
+    from rliable import library as rly
+
     with seeded_numpy(seed):
         profiles, cis = rly.create_performance_profile(dict(scores), taus, reps=reps)
     return profiles, {g: ci for g, ci in cis.items() if scores[g].shape[0] >= 2}

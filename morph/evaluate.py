@@ -17,25 +17,28 @@ import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
-from morph.backbones import get_backbone
-from morph.checkpoint import load_checkpoint
 from morph.cli import HelpFormatter
 from morph.config import split_specs
-from morph.evaluation import Policy, evaluate_policy, format_markdown, format_table, scripted_policy
-from morph.export import ACTING_FORMATS, policy_from_payload
 from morph.layout import VecObs
 from morph.morphology import MAX_LINKS, Morphology, parse_env_list
 from morph.run_dir import CHECKPOINT_FILE, write_eval_csv
-from morph.sac import SACAgent
 from morph.zoo import is_zoo
+
+if TYPE_CHECKING:
+    from morph.evaluation import Policy
+    from morph.sac import SACAgent
+
+# torch, the agent and the simulator are imported where they are used, so --help is quick.
 
 
 def load_agent(path: Path, device: str = "cpu") -> tuple[SACAgent, dict]:
     """The agent saved in a checkpoint file or a run directory, and the checkpoint."""
+    from morph.checkpoint import load_checkpoint
+    from morph.sac import SACAgent
     path = Path(path)
     if path.is_dir():
         path = path / CHECKPOINT_FILE
@@ -66,6 +69,8 @@ def check_device(device: str) -> None:
     """Raise ValueError unless ``device`` is ``cpu`` or a ``cuda[:N]`` this torch can use."""
     if device == "cpu":
         return
+    import torch
+
     if not re.fullmatch(r"cuda(:\d+)?", device):
         raise ValueError(f"--device must be cpu or cuda[:N]; got {device!r}")
     if not torch.cuda.is_available():
@@ -83,6 +88,12 @@ SCRIPTED: str = "scripted"
 
 def _policy(source: Path, device: str, arms: list[Morphology]) -> tuple[Policy, int]:
     """The deterministic policy of ``source`` and the padded width to evaluate ``arms`` at."""
+    from morph.backbones import get_backbone
+    from morph.checkpoint import load_checkpoint
+    from morph.evaluation import scripted_policy
+    from morph.export import ACTING_FORMATS, policy_from_payload
+    from morph.sac import SACAgent
+
     widest = max(m.n_links for m in arms)
     if str(source) == SCRIPTED:
         return scripted_policy, widest
@@ -153,6 +164,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m morph.evaluate``."""
     args = build_parser().parse_args(argv)
+    from morph.evaluation import evaluate_policy, format_markdown, format_table
+
     try:
         for name in ("episodes", "num_envs"):
             if getattr(args, name) < 1:

@@ -17,19 +17,19 @@ import dataclasses
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
-from morph.backbones import get_backbone
-from morph.backbones.base import BackboneSpec
-from morph.checkpoint import load_checkpoint, save_checkpoint
 from morph.cli import HelpFormatter
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs, pad_flat_obs
 from morph.morphology import THETA_MAX
 from morph.run_dir import CHECKPOINT_FILE
-from morph.sac.distributions import deterministic_action
+
+if TYPE_CHECKING:
+    import torch
+
+# torch and the backbones are imported where they are used, so --help is quick.
 
 POLICY_FORMAT: str = "morph-policy"
 """The ``kind`` of a policy file (a training checkpoint has none)."""
@@ -88,6 +88,8 @@ def agent_payload(ckpt: dict[str, Any], source: str) -> dict[str, Any]:
 def export_policy(source: str | Path, out: str | Path, *, with_critics: bool = False) -> Path:
     """Write the policy (or, ``with_critics``, the agent file) of ``source`` (a run directory or
     checkpoint) to ``out``; returns ``out``."""
+    from morph.checkpoint import load_checkpoint, save_checkpoint
+
     path = Path(source)
     if path.is_dir():
         path = path / CHECKPOINT_FILE
@@ -134,6 +136,8 @@ def load_policy(path: str | Path, device: str = "cpu", *, radians: bool = False)
             unit actions in ``[-1, 1]`` (what morph's evaluation and the adapters of
             :mod:`morph.envs.gym_adapters` take).
     """
+    from morph.checkpoint import load_checkpoint
+
     p = Path(path)
     if p.is_dir():
         p = p / CHECKPOINT_FILE
@@ -147,6 +151,12 @@ def policy_from_payload(
     data: dict[str, Any], device: str = "cpu", *, radians: bool = False
 ) -> Policy:
     """:func:`load_policy` on a policy file's content already loaded (see :func:`policy_payload`)."""
+    import torch
+
+    from morph.backbones import get_backbone
+    from morph.backbones.base import BackboneSpec
+    from morph.sac.distributions import deterministic_action
+
     backbone = get_backbone(data["backbone"])
     config_cls = type(backbone.presets["default"])
     names = {f.name for f in dataclasses.fields(config_cls)}

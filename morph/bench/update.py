@@ -26,6 +26,7 @@ from morph.backbones import BACKBONES, get_backbone
 from morph.backbones.base import BackboneSpec
 from morph.buffer import Batch
 from morph.cli import HelpFormatter
+from morph.config import apply_overrides
 from morph.layout import GLOBAL_DIM, TOKEN_DIM
 from morph.sac.agent import SACAgent
 from morph.sac.config import ALPHA_MODES, SACConfig
@@ -91,14 +92,17 @@ def measure(args: argparse.Namespace) -> list[str]:
     device = torch.device(args.device)
     spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=args.n_max)
     config = SACConfig(batch_size=args.batch_size, alpha_mode=args.alpha_mode)
+    backbone_config = apply_overrides(
+        get_backbone(args.backbone).presets[args.preset], args.overrides, "backbone"
+    )
     agent = SACAgent(
-        args.backbone, spec, args.preset, config, num_groups=args.n_max, device=device, seed=0
+        args.backbone, spec, backbone_config, config, num_groups=args.n_max, device=device, seed=0
     )
     batch = synthetic_batch(args.batch_size, args.n_max, device=device)
     obs = synthetic_batch(args.num_envs, args.n_max, seed=1, device=device)
     counts = agent.parameter_counts()
     lines = [
-        f"{args.backbone}/{args.preset} on {device} ({torch.get_num_threads()} threads), "
+        f"{args.backbone}/{args.preset}{''.join(' ' + o for o in args.overrides)} on {device} ({torch.get_num_threads()} threads), "
         f"batch {args.batch_size}, n_max {args.n_max}, actor {counts['actor']} / critic "
         f"{counts['critic']} parameters"
     ]
@@ -127,6 +131,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--backbone", default="gru", help="registered backbone name")
     p.add_argument("--preset", default="default", help="the backbone's size preset")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a field of the preset, e.g. graph=sparse for the gnn (repeatable; "
+        "default: none)",
+    )
     p.add_argument("--batch-size", type=int, default=256, help="transitions per update")
     p.add_argument("--n-max", type=int, default=4, help="links per arm at most (padded layout)")
     p.add_argument("--num-envs", type=int, default=16, help="K arms for the act() timing")
@@ -151,6 +164,10 @@ def _check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         p.error(
             f"backbone {args.backbone!r} has no preset {args.preset!r}; presets: {', '.join(presets)}"
         )
+    try:
+        apply_overrides(presets[args.preset], args.overrides, "backbone")
+    except ValueError as err:
+        p.error(str(err))
     for name in ("batch_size", "n_max", "num_envs", "repeats"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1; got {getattr(args, name)}")

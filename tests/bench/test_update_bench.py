@@ -44,3 +44,12 @@ def test_synthetic_batch_follows_the_layout() -> None:
     assert not (b.mask[:, 1:] & ~b.mask[:, :-1]).any()  # real links first
     assert (b.tokens[~b.mask] == 0).all() and (b.actions[~b.mask] == 0).all()
     assert (b.group == n - 1).all()
+
+
+def test_a_preset_variant_is_timed(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--backbone", "gnn", "--preset", "tiny", "--set", "graph=sparse", "--n-max", "3",
+            "--batch-size", "8", "--warmup", "0", "--repeats", "1", "--num-envs", "2"]  # fmt: skip
+    assert main(argv) == 0
+    assert "gnn/tiny graph=sparse" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["--backbone", "gnn", "--set", "no_such_field=1"])
