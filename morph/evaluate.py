@@ -39,6 +39,7 @@ def load_agent(path: Path, device: str = "cpu") -> tuple[SACAgent, dict]:
     """The agent saved in a checkpoint file or a run directory, and the checkpoint."""
     from morph.checkpoint import load_checkpoint
     from morph.sac import SACAgent
+
     path = Path(path)
     if path.is_dir():
         path = path / CHECKPOINT_FILE
