@@ -11,9 +11,8 @@ Each link's input is ``[token, globals]`` (critic: also the link's action), line
 
 A pre-norm transformer encoder mixes the links (:class:`PreNormEncoder`: the arithmetic, and the
 parameter names, of ``nn.TransformerEncoder(norm_first=True, batch_first=True)`` with a final
-``LayerNorm``, with the attention written as two batched products and a boolean key mask,
-which skips the generic multi-head-attention path, its mask conversions and the fused kernels'
-fixed cost on a few links;
+``LayerNorm``, written over :func:`torch.nn.functional.scaled_dot_product_attention` with a
+boolean key mask, which skips the generic multi-head-attention path and its mask conversions;
 ``tests/backbones/test_transformer.py`` checks it against ``nn.TransformerEncoder``). Padded
 slots are masked as keys, so they cannot reach real links, and their own (query) outputs stay
 finite because every arm has at least one real link to attend to.
@@ -105,7 +104,8 @@ class TransformerConfig:
 
 class SelfAttention(nn.Module):
     """Multi-head self-attention with ``nn.MultiheadAttention``'s parameters (``in_proj_weight``,
-    ``in_proj_bias``, ``out_proj``) and arithmetic, written as two small batched products."""
+    ``in_proj_bias``, ``out_proj``), over :func:`~torch.nn.functional.scaled_dot_product_attention`.
+    """
 
     def __init__(self, d_model: int, heads: int, dropout: float) -> None:
         super().__init__()
@@ -121,12 +121,8 @@ class SelfAttention(nn.Module):
         b, n, d = x.shape
         qkv = F.linear(x, self.in_proj_weight, self.in_proj_bias)  # [B, N, 3D]
         q, k, v = qkv.view(b, n, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
-        # Written out rather than F.scaled_dot_product_attention: for a few links the fused CPU
-        # kernel's fixed cost exceeds the arithmetic (docs/benchmarks.md, "gnn and transformer").
-        scores = q @ k.transpose(-1, -2) * (q.shape[-1] ** -0.5)  # [B, h, N, N]
-        scores = scores.masked_fill(~keys, float("-inf"))
-        weights = F.dropout(scores.softmax(dim=-1), self.dropout, self.training)
-        out = weights @ v  # [B, h, N, dh]
+        p = self.dropout if self.training else 0.0
+        out = F.scaled_dot_product_attention(q, k, v, attn_mask=keys, dropout_p=p)  # [B, h, N, dh]
         return self.out_proj(out.transpose(1, 2).reshape(b, n, d))  # [B, N, D]
 
 
