@@ -9,13 +9,9 @@ Each link's input is ``[token, globals]`` (critic: also the link's action), line
 * ``"learned"``: a learned embedding of the 0-based real-link index, added after the projection;
   supports at most :data:`morph.morphology.MAX_LINKS` links.
 
-A pre-norm transformer encoder mixes the links (:class:`PreNormEncoder`: the arithmetic, and the
-parameter names, of ``nn.TransformerEncoder(norm_first=True, batch_first=True)`` with a final
-``LayerNorm``, written over :func:`torch.nn.functional.scaled_dot_product_attention` with a
-boolean key mask, which skips the generic multi-head-attention path and its mask conversions;
-``tests/backbones/test_transformer.py`` checks it against ``nn.TransformerEncoder``). Padded
-slots are masked as keys, so they cannot reach real links, and their own (query) outputs stay
-finite because every arm has at least one real link to attend to.
+A pre-norm ``nn.TransformerEncoder`` (``batch_first=True``, ``src_key_padding_mask = ~mask``) mixes
+the links; padded slots are masked as keys, so they cannot reach real links, and their own (query)
+outputs stay finite because every arm has at least one real link to attend to.
 
 Actor: a linear head per link gives ``(mean, log_std)``. Critic, ``q_aggregate``: ``"mean"``
 mean-pools the real links' outputs and an MLP maps the pooled vector to Q; ``"sum"`` applies the MLP
@@ -26,12 +22,10 @@ per link and sums over real links.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 from typing import ClassVar
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from morph.backbones.base import BackboneSpec, check_config, check_inputs, check_positive
@@ -102,72 +96,6 @@ class TransformerConfig:
             )
 
 
-class SelfAttention(nn.Module):
-    """Multi-head self-attention with ``nn.MultiheadAttention``'s parameters (``in_proj_weight``,
-    ``in_proj_bias``, ``out_proj``), over :func:`~torch.nn.functional.scaled_dot_product_attention`.
-    """
-
-    def __init__(self, d_model: int, heads: int, dropout: float) -> None:
-        super().__init__()
-        self.heads, self.dropout = heads, dropout
-        self.in_proj_weight = nn.Parameter(torch.empty(3 * d_model, d_model))
-        self.in_proj_bias = nn.Parameter(torch.zeros(3 * d_model))
-        self.out_proj = nn.Linear(d_model, d_model)
-        nn.init.xavier_uniform_(self.in_proj_weight)  # as nn.MultiheadAttention initialises
-        nn.init.zeros_(self.out_proj.bias)
-
-    def forward(self, x: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
-        """``[B, N, D]`` from ``x [B, N, D]``; ``keys [B, 1, 1, N]`` bool, True = may attend."""
-        b, n, d = x.shape
-        qkv = F.linear(x, self.in_proj_weight, self.in_proj_bias)  # [B, N, 3D]
-        q, k, v = qkv.view(b, n, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
-        p = self.dropout if self.training else 0.0
-        out = F.scaled_dot_product_attention(q, k, v, attn_mask=keys, dropout_p=p)  # [B, h, N, dh]
-        return self.out_proj(out.transpose(1, 2).reshape(b, n, d))  # [B, N, D]
-
-
-class PreNormLayer(nn.Module):
-    """``x + attn(norm1(x))``, then ``+ linear2(relu(linear1(norm2(x))))``, with dropout as
-    ``nn.TransformerEncoderLayer(norm_first=True)`` places it (and its parameter names)."""
-
-    def __init__(self, config: TransformerConfig) -> None:
-        super().__init__()
-        d, self.dropout = config.d_model, config.dropout
-        self.self_attn = SelfAttention(d, config.heads, config.dropout)
-        self.linear1 = nn.Linear(d, config.ff)
-        self.linear2 = nn.Linear(config.ff, d)
-        self.norm1 = nn.LayerNorm(d)
-        self.norm2 = nn.LayerNorm(d)
-
-    def forward(self, x: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
-        """``[B, N, D]``; ``keys [B, 1, 1, N]`` bool, True = may attend."""
-        p = self.dropout if self.training else 0.0
-        x = x + F.dropout(self.self_attn(self.norm1(x), keys), p, self.training)
-        ff = self.linear2(F.dropout(F.relu(self.linear1(self.norm2(x))), p, self.training))
-        return x + F.dropout(ff, p, self.training)
-
-
-class PreNormEncoder(nn.Module):
-    """``layers`` :class:`PreNormLayer` (separate weights), then a final ``LayerNorm``.
-
-    The layers start as copies of one initialised layer, as ``nn.TransformerEncoder`` makes them,
-    so a seed gives the same initial weights as that module did.
-    """
-
-    def __init__(self, config: TransformerConfig) -> None:
-        super().__init__()
-        layer = PreNormLayer(config)
-        self.layers = nn.ModuleList(copy.deepcopy(layer) for _ in range(config.layers))
-        self.norm = nn.LayerNorm(config.d_model)
-
-    def forward(self, h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """``[B, N, D]`` from ``h [B, N, D]``; padded links (``mask`` False) are never keys."""
-        keys = mask[:, None, None, :]  # [B, 1, 1, N]
-        for layer in self.layers:
-            h = layer(h, keys)
-        return self.norm(h)
-
-
 class LinkEncoder(nn.Module):
     """Project per-link inputs, add the position encoding, run the masked transformer encoder.
 
@@ -182,7 +110,17 @@ class LinkEncoder(nn.Module):
         fraction = config.position == "fraction"
         self.proj = nn.Linear(in_dim + (POSITION_DIM if fraction else 0), config.d_model)
         self.index_embedding = None if fraction else nn.Embedding(MAX_LINKS, config.d_model)
-        self.encoder = PreNormEncoder(config)
+        layer = nn.TransformerEncoderLayer(
+            config.d_model,
+            config.heads,
+            dim_feedforward=config.ff,
+            dropout=config.dropout,
+            batch_first=True,
+            norm_first=True,
+        )
+        self.encoder = nn.TransformerEncoder(
+            layer, config.layers, norm=nn.LayerNorm(config.d_model), enable_nested_tensor=False
+        )
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Link embeddings ``[B, N, d_model]`` from ``x [B, N, in_dim]`` (padded rows zeroed)."""
@@ -197,7 +135,7 @@ class LinkEncoder(nn.Module):
                 )
             index = (mask.cumsum(dim=1) - 1).clamp(min=0)  # [B, N] 0-based real-link index
             h = self.proj(x) + self.index_embedding(index)  # [B, N, D]
-        return self.encoder(h, mask)  # [B, N, D]
+        return self.encoder(h, src_key_padding_mask=~mask)  # [B, N, D]
 
 
 class TransformerActor(nn.Module):

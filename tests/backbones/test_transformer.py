@@ -9,7 +9,7 @@ import pytest
 import torch
 from torch import nn
 
-from morph.backbones.transformer import PreNormEncoder, TransformerBackbone, TransformerConfig
+from morph.backbones.transformer import TransformerBackbone, TransformerConfig
 from morph.morphology import MAX_LINKS
 
 from .batches import make_batch, make_spec
@@ -21,14 +21,14 @@ def _actor(**overrides: Any) -> nn.Module:
     return TransformerBackbone.build_actor(make_spec(4), config).double()
 
 
-def test_encoder_has_the_configured_shape() -> None:
+def test_encoder_is_a_torch_transformer_encoder() -> None:
     actor = TransformerBackbone.build_actor(make_spec(4), TransformerBackbone.presets["default"])
     encoder = actor.trunk.encoder
-    assert isinstance(encoder, PreNormEncoder)
-    assert len(encoder.layers) == 2
+    assert isinstance(encoder, nn.TransformerEncoder)
+    assert len(encoder.layers) == 2 and not encoder.use_nested_tensor
     layer = encoder.layers[0]
-    assert layer.self_attn.heads == 4 and layer.self_attn.in_proj_weight.shape == (192, 64)
-    assert layer.linear1.out_features == 128
+    assert layer.self_attn.batch_first and layer.self_attn.num_heads == 4
+    assert layer.linear1.out_features == 128 and layer.self_attn.embed_dim == 64
 
 
 @pytest.mark.parametrize("position", ["fraction", "learned"])
@@ -116,33 +116,3 @@ def test_inference_mode_float32_matches_training_mode(role: str) -> None:
             torch.testing.assert_close(o_e[batch.mask], o_t[batch.mask], rtol=1e-5, atol=1e-5)
     else:
         torch.testing.assert_close(evaluated, train, rtol=1e-5, atol=1e-5)
-
-
-def _reference_encoder(config: TransformerConfig) -> torch.nn.Module:
-    """What the backbone used before :class:`PreNormEncoder`: torch's own encoder."""
-    layer = torch.nn.TransformerEncoderLayer(
-        config.d_model, config.heads, dim_feedforward=config.ff, dropout=config.dropout,
-        batch_first=True, norm_first=True,
-    )  # fmt: skip
-    return torch.nn.TransformerEncoder(
-        layer, config.layers, norm=torch.nn.LayerNorm(config.d_model), enable_nested_tensor=False
-    )
-
-
-def test_the_encoder_is_torchs_pre_norm_encoder() -> None:
-    config = TransformerBackbone.presets["default"]
-    torch.manual_seed(0)
-    ours = PreNormEncoder(config).double()
-    torch.manual_seed(0)
-    ref = _reference_encoder(config).double()
-    # the same parameters, names and initial values for a seed (old checkpoints load)
-    assert ours.state_dict().keys() == ref.state_dict().keys()
-    for key, value in ref.state_dict().items():
-        torch.testing.assert_close(ours.state_dict()[key], value, rtol=0, atol=0)
-    gen = torch.Generator().manual_seed(1)
-    h = torch.randn(5, 6, config.d_model, generator=gen, dtype=torch.float64)
-    mask = torch.tensor([[True] * 6, [True] * 3 + [False] * 3, [True] + [False] * 5,
-                         [True, False, True, True, False, True], [True] * 5 + [False]])  # fmt: skip
-    got, expected = ours(h, mask), ref(h, src_key_padding_mask=~mask)
-    torch.testing.assert_close(got[mask], expected[mask], rtol=1e-10, atol=1e-10)
-    assert torch.isfinite(got).all()
