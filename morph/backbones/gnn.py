@@ -55,14 +55,16 @@ class GNNConfig:
     """Hidden layers of the output MLPs (actor per node; critic on the pooled state or per node)."""
     q_aggregate: str = "mean"
     """``"mean"``: mean-pool node states, then an MLP to Q; ``"sum"``: per-node Q values, summed."""
-    graph: str = "dense"
-    """How the chain is executed (:data:`GRAPH_MODES`): ``"dense"`` keeps the padded ``[B, N, H]``
-    layout and passes messages with torch-geometric's :class:`~torch_geometric.nn.DenseGraphConv`
-    over ``[B, N, N]`` parent and child adjacencies (:func:`dense_chain`); ``"sparse"`` builds the
-    SMP-style flat graph of real links (:func:`chain_graph`) and runs :class:`ChainConv`. Both
-    compute the same function class (a message MLP over ``[source, target]`` per direction, a
-    GRU update); dense is faster for chains this short, where building the sparse graph and its
-    scatters costs more than the ``N x N`` products."""
+    graph: str = "sparse"
+    """How the chain is executed (:data:`GRAPH_MODES`): ``"sparse"`` builds the SMP-style flat
+    graph of real links (:func:`chain_graph`) and runs :class:`ChainConv`; ``"dense"`` keeps the
+    padded ``[B, N, H]`` layout and passes messages with torch-geometric's
+    :class:`~torch_geometric.nn.DenseGraphConv` over ``[B, N, N]`` parent and child adjacencies
+    (:func:`dense_chain`). Both compute the same function (a message MLP over ``[source,
+    target]`` per direction, a GRU update; ``tests/backbones/test_gnn.py``). Sparse computes real
+    links only; dense computes every slot but has static shapes (no ``nonzero``, so no host
+    synchronisation and no graph break under ``torch.compile``). Their update times are in
+    ``docs/benchmarks.md``."""
     critic_layer_norm: bool = True
     """``LayerNorm`` after every hidden ``Linear`` of the critic's Q MLP (see
     :attr:`morph.backbones.mlp.MLPConfig.critic_layer_norm` for why it is on by default)."""
@@ -84,7 +86,7 @@ class GNNConfig:
             raise ValueError(f"graph must be one of {GRAPH_MODES}; got {self.graph!r}")
 
 
-GRAPH_MODES: tuple[str, ...] = ("dense", "sparse")
+GRAPH_MODES: tuple[str, ...] = ("sparse", "dense")
 """Accepted values of :attr:`GNNConfig.graph`."""
 
 

@@ -35,8 +35,8 @@ ATOL = 1e-10  # float64: only summation-order differences are allowed
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gru-bidirectional": ("gru", {"bidirectional": True}),
     "gnn-sum": ("gnn", {"q_aggregate": "sum"}),
-    "gnn-sparse": ("gnn", {"graph": "sparse"}),
-    "gnn-sparse-sum": ("gnn", {"graph": "sparse", "q_aggregate": "sum"}),
+    "gnn-dense": ("gnn", {"graph": "dense"}),
+    "gnn-dense-sum": ("gnn", {"graph": "dense", "q_aggregate": "sum"}),
     "transformer-sum": ("transformer", {"q_aggregate": "sum"}),
     "transformer-learned": ("transformer", {"position": "learned"}),
     "mlp-plain-critic": ("mlp", {"critic_layer_norm": False}),
@@ -51,10 +51,10 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
         "gnn",
         {"q_aggregate": "sum", "critic_layer_norm": False, "critic_batch_renorm": True},
     ),
-    "gnn-sparse-sum-crossq-critic": (
+    "gnn-dense-sum-crossq-critic": (
         "gnn",
         {
-            "graph": "sparse",
+            "graph": "dense",
             "q_aggregate": "sum",
             "critic_layer_norm": False,
             "critic_batch_renorm": True,

@@ -149,7 +149,8 @@ def test_dense_adjacency_is_the_chain_graph() -> None:
 
 
 def test_the_dense_layer_is_torch_geometric_and_shared_across_rounds() -> None:
-    actor = GNNBackbone.build_actor(make_spec(4), GNNBackbone.presets["default"])
+    dense = dataclasses.replace(GNNBackbone.presets["default"], graph="dense")
+    actor = GNNBackbone.build_actor(make_spec(4), dense)
     assert isinstance(actor.trunk.conv, DenseChainConv)
     assert sum(isinstance(m, DenseGraphConv) for m in actor.modules()) == 2  # one per direction
     assert sum(isinstance(m, DenseChainConv) for m in actor.modules()) == 1
