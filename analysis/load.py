@@ -166,18 +166,36 @@ def group_key(config: Mapping[str, Any], init_group: str | None = None) -> dict[
     ``init_group``, the group of the run that wrote that checkpoint, when it is known.
     """
     key: dict[str, Any] = {}
+    derived = config.get("derived") or {}
     for f in dataclasses.fields(TrainConfig):
-        if f.name in SEED_FIELDS or f.name in LOGGING_FIELDS:
+        if f.name in SEED_FIELDS or f.name in LOGGING_FIELDS or f.name == "derived":
             continue
         value = config.get(f.name)
         value = _TRAIN_DEFAULTS[f.name] if value is None else _plain(value)
-        if f.name == "tags":
+        if f.name in ("sac_overrides", "backbone_overrides"):
+            scope = f.name.partition("_")[0]
+            value = _effective(value, derived, scope)
+        elif f.name == "tags":
             tags = value if isinstance(value, dict) else {}
             value = {k: str(v) for k, v in tags.items() if k not in SEED_TAGS}
         elif f.name == "init_from" and value and init_group is not None:
             value = {"group": init_group}
         key[f.name] = value
     return key
+
+
+def _effective(given: object, derived: Mapping[str, Any], scope: str) -> list[str]:
+    """The ``FIELD=VALUE`` overrides a run applied in ``scope`` (``sac``, ``backbone``): its own,
+    then the derived ones (``config.json``'s ``derived``, e.g. ``--compile`` auto), the last
+    value of a field winning, sorted; so a run that chose ``compile=true`` and one for which
+    ``morph.train`` chose it, and runs written before ``derived`` existed, compare equal."""
+    values: dict[str, str] = {}
+    items = [str(o) for o in given] if isinstance(given, list) else []
+    items += [f"{k.partition('.')[2]}={v}" for k, v in derived.items() if k.startswith(scope + ".")]
+    for item in items:
+        name, _, value = item.partition("=")
+        values[name.strip()] = value.strip()
+    return sorted(f"{k}={v}" for k, v in values.items())
 
 
 def group_id(key: Mapping[str, Any]) -> str:

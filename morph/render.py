@@ -104,8 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--checkpoint",
         type=Path,
         default=None,
-        help="a trained agent instead of --policy: a run directory, checkpoint or policy file "
-        "(default: none)",
+        help="a trained agent instead of --policy: a run directory, checkpoint, policy or agent "
+        "file, or zoo:NAME (default: none)",
     )
     parser.add_argument(
         "--steps", type=int, default=HORIZON, help="most control steps (the episode may end sooner)"

@@ -18,6 +18,11 @@ Actor: an MLP head per node gives ``(mean, log_std)``, scattered back into ``[B,
 pooled state to Q; ``"sum"`` applies an MLP per node and sums the per-node values per arm.
 
 ``trunk`` is the embedding plus the shared message-passing layer (:class:`ChainEncoder`).
+
+That is ``graph="sparse"``, the default. ``graph="dense"`` computes the same function in the padded
+``[B, N, H]`` layout instead (:func:`dense_chain`, :class:`DenseChainConv`,
+:class:`DenseChainEncoder`): messages through torch-geometric's ``DenseGraphConv`` over ``[B, N, N]``
+parent and child adjacencies, padded slots zeroed.
 """
 
 from __future__ import annotations
@@ -62,8 +67,9 @@ class GNNConfig:
     :class:`~torch_geometric.nn.DenseGraphConv` over ``[B, N, N]`` parent and child adjacencies
     (:func:`dense_chain`). Both compute the same function (a message MLP over ``[source,
     target]`` per direction, a GRU update; ``tests/backbones/test_gnn.py``). Sparse computes real
-    links only; dense computes every slot but has static shapes (no ``nonzero``, so no host
-    synchronisation and no graph break under ``torch.compile``). Their update times are in
+    links only; dense computes every slot, with static shapes in the actor and the
+    ``q_aggregate="mean"`` critic (no ``nonzero``: no host synchronisation, no graph break under
+    ``torch.compile``; the ``"sum"`` critic selects the real links). Their update times are in
     ``docs/benchmarks.md``."""
     critic_layer_norm: bool = True
     """``LayerNorm`` after every hidden ``Linear`` of the critic's Q MLP (see

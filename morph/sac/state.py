@@ -28,6 +28,7 @@ if TYPE_CHECKING:
 _ADDED_FIELDS: dict[str, Any] = {
     "critic_layer_norm": False,  # critics without LayerNorm (it is now on by default)
     "critic_batch_renorm": False,
+    "graph": "sparse",  # the gnn's message passing before its dense variant existed
 }
 
 

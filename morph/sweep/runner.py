@@ -47,6 +47,7 @@ from morph.sweep.index import (
 )
 from morph.sweep.jobs import ERROR_FILE, Job, JobResult
 from morph.sweep.schema import RunSpec, Sweep
+from morph.zoo import is_zoo
 
 
 @dataclass(frozen=True)
@@ -235,7 +236,7 @@ def run_sweep(
     def start(rid: str) -> None:
         spec = planned[rid].spec
         ckpt = spec.checkpoint_arg(root)
-        if ckpt is not None and not Path(cwd, ckpt).exists():
+        if ckpt is not None and not is_zoo(ckpt) and not Path(cwd, ckpt).exists():
             finish(
                 rid,
                 STATUS_FAILED,

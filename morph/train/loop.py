@@ -104,6 +104,12 @@ class Trainer:
         init = None
         if config.init_from is not None:
             init = load_checkpoint(config.init_from, expected_backbone=config.backbone)
+            if "agent" not in init:
+                raise ValueError(
+                    f"--init-from {config.init_from} is a {init.get('kind', 'file')} without "
+                    "critics; fine-tune from a checkpoint, a run directory, an agent file "
+                    "(python -m morph.export --with-critics) or zoo:NAME"
+                )
         layout = RunLayout.from_config(config)
         if init is not None and not config.n_max:
             n_max = max(layout.n_max, int(init["n_max"]))

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from analysis import stats
-from analysis.load import load_runs
+from analysis.load import group_key, load_runs
 from analysis.report import main
 
 
@@ -116,3 +116,12 @@ def test_what_only_changes_the_records_does_not_split_a_group(tmp_path: Path, ma
     _evals_run(make_run, tmp_path, 0, 0.2, config={"tensorboard": True, "checkpoint_every": 500})
     _evals_run(make_run, tmp_path, 1, 0.4, config={"tensorboard": False, "log_every": 50})
     assert load_runs(tmp_path).runs["group"].nunique() == 1
+
+
+def test_a_derived_override_groups_with_the_same_override_given() -> None:
+    old = {"backbone": "gru", "seed": 0, "sac_overrides": ["compile=true"]}  # before 'derived'
+    new = {"backbone": "gru", "seed": 1, "sac_overrides": [], "derived": {"sac.compile": "true"}}
+    chosen = {"backbone": "gru", "seed": 2, "sac_overrides": ["compile=true"], "derived": {}}
+    assert group_key(old) == group_key(new) == group_key(chosen)
+    eager = {"backbone": "gru", "seed": 3, "sac_overrides": ["compile=false"]}
+    assert group_key(eager) != group_key(new)

@@ -150,3 +150,11 @@ def test_checkpoint_from_before_critic_layer_norm_loads_as_a_plain_critic():
     rebuilt = SACAgent.from_state_dict(state)
     assert rebuilt.backbone_config.critic_layer_norm is False
     _assert_same_agents(agent, rebuilt)
+
+
+def test_a_gnn_state_from_before_the_graph_field_loads() -> None:
+    agent = SACAgent("gnn", SPEC, "tiny", seed=0)
+    saved = agent.state_dict()
+    saved["backbone_config"] = {k: v for k, v in saved["backbone_config"].items() if k != "graph"}
+    restored = SACAgent.from_state_dict(saved)  # the old message passing: graph="sparse"
+    assert restored.backbone_config.graph == "sparse"

@@ -19,9 +19,11 @@ class OneSlot:
         self.started: list[str] = []
         self.in_flight: list[Job] = []
         self.most_at_once = 0
+        self.in_flight_args: list[str] = []
 
     def submit(self, job: Job) -> None:
         self.started.append(job.run_id)
+        self.in_flight_args = list(job.args)
         self.in_flight.append(job)
         self.most_at_once = max(self.most_at_once, len(self.in_flight))
 
@@ -80,3 +82,16 @@ def test_an_executor_with_its_own_queue_gets_every_ready_run_at_once(tmp_path: P
     run_sweep(sweep, tmp_path / "runs", executor, progress=False)
     assert executor.most_at_once == 6  # three pretrainings and three scratch runs
     assert len(executor.started) == 9
+
+
+def test_a_zoo_entry_is_a_valid_init_from(tmp_path: Path) -> None:
+    yaml_path = tmp_path / "zoo.yaml"
+    yaml_path.write_text(
+        "experiment: z\nprogram: fake_train\nargs: {backbone: gru, envs: env4}\n"
+        "grid: {seed: [0]}\nstages:\n  - name: finetune\n    init_from: zoo:gru-env4\n"
+    )
+    sweep = load_sweep(yaml_path)
+    executor = OneSlot()
+    records = run_sweep(sweep, tmp_path / "runs", executor, progress=False)
+    assert [r.status for r in records] == ["done"]  # started, not refused as a missing file
+    assert "zoo:gru-env4" in executor.in_flight_args

@@ -95,3 +95,13 @@ def test_an_unknown_entry_names_the_ones_there_are() -> None:
     with pytest.raises(ValueError, match="no zoo entry 'nope'; the zoo has: .*gru-2\\+4"):
         resolve("zoo:nope")
     assert train.main(["--init-from", "zoo:nope", "--no-progress"]) == 2
+
+
+def test_a_policy_file_is_refused_as_a_fine_tune_start(tmp_path: Path) -> None:
+    from morph.checkpoint import save_checkpoint
+    from morph.export import policy_payload
+
+    policy = tmp_path / "policy.pt"
+    save_checkpoint(policy, policy_payload(load_checkpoint(resolve("zoo:gru-env4")), "zoo"))
+    argv = ["--init-from", str(policy), "--envs", "env4", "--eval-envs", "env4", "--no-progress"]
+    assert train.main(argv) == 2
