@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from reliability.tiny import TINY  # tests/reliability/tiny.py: a run of a few seconds
 
 from morph import evaluate, train
 from morph.backbones import BACKBONES
@@ -20,18 +21,6 @@ from morph.checkpoint import load_checkpoint
 from morph.config import TrainConfig
 from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE, DONE_FILE, EVAL_FILE, METRICS_FILE
 from morph.train import cli as train_cli
-
-TINY = [
-    "--preset", "tiny",
-    "--set", "sac.learning_starts=64",
-    "--set", "sac.batch_size=32",
-    "--eval-every", "200",
-    "--eval-episodes", "2",
-    "--final-eval-episodes", "2",
-    "--checkpoint-every", "200",
-    "--log-every", "100",
-    "--no-progress",
-]  # fmt: skip
 
 
 def _train(tmp: Path, *extra: str) -> int:
