@@ -27,6 +27,7 @@ from typing import Any
 import pandas as pd
 
 from morph.config import TrainConfig
+from morph.recipes import LEGACY_RECIPE
 from morph.run_dir import (
     CONFIG_FILE,
     DONE_FILE,
@@ -84,15 +85,23 @@ DEFAULT_PRESET: str = "default"
 """The preset whose runs are labelled by the bare backbone name."""
 
 
-def model_label(backbone: object, preset: object) -> str:
-    """``gru`` for the default preset (or none recorded), else ``gru[paper]``, ``mlp[tiny]``...
+PLAIN_RECIPES: tuple[str, ...] = (LEGACY_RECIPE, "paper")
+"""Recipes of plain SAC (:mod:`morph.recipes`), whose runs carry no recipe in their label."""
 
-    Runs of one backbone at different sizes are different models; the label keeps them apart in
-    every table and figure.
+
+def model_label(backbone: object, preset: object, recipe: object = None) -> str:
+    """``gru`` for the default preset (or none recorded), else ``gru[paper]``, ``mlp[tiny]``...,
+    then ``+RECIPE`` for a run that did not train with plain SAC (``gru+morph``).
+
+    Runs of one backbone at different sizes, or trained by different recipes, are different
+    models; the label keeps them apart in every table and figure.
     """
-    if preset is None or preset == "" or preset == DEFAULT_PRESET:
-        return str(backbone)
-    return f"{backbone}[{preset}]"
+    label = str(backbone)
+    if preset is not None and preset != "" and preset != DEFAULT_PRESET:
+        label = f"{label}[{preset}]"
+    if recipe is not None and recipe not in PLAIN_RECIPES:
+        label = f"{label}+{recipe}"
+    return label
 
 
 UNTAGGED: str = "untagged"
@@ -171,6 +180,8 @@ def group_key(config: Mapping[str, Any], init_group: str | None = None) -> dict[
         if f.name in SEED_FIELDS or f.name in LOGGING_FIELDS or f.name == "derived":
             continue
         value = config.get(f.name)
+        if f.name == "recipe" and value is None:
+            value = LEGACY_RECIPE  # (written before recipes existed: plain SAC)
         value = _TRAIN_DEFAULTS[f.name] if value is None else _plain(value)
         if f.name in ("sac_overrides", "backbone_overrides"):
             scope = f.name.partition("_")[0]
@@ -360,7 +371,9 @@ def load_runs(
             "condition": _tag(tags, "condition", "pretrained" if init_from else "scratch"),
             "variant": "",
             "backbone": model_label(
-                config.get("backbone", tags.get("backbone", "?")), config.get("preset")
+                config.get("backbone", tags.get("backbone", "?")),
+                config.get("preset"),
+                config.get("recipe"),
             ),
             "preset": config.get("preset"),
             "seed": int(config.get("seed", tags.get("seed", -1))),

@@ -12,6 +12,7 @@ program: morph.train
 resources: {cpus: 1, gpus: 0}
 args:
   preset: paper
+  recipe: sac                # plain SAC, as in the paper (morph/recipes.py)
   eval_every: 10000
   eval_episodes: 50          # periodic evaluations (curves, sample complexity)
   final_eval_episodes: 200   # the paper's test: 200 episodes per arm

@@ -8,6 +8,7 @@ program: morph.train
 resources: {cpus: 1, gpus: 0}
 args:
   preset: paper
+  recipe: sac                # plain SAC, as in the paper (morph/recipes.py)
   total_steps: 1000000
   eval_every: 10000
   eval_episodes: 50          # periodic evaluations (curves, sample complexity)

@@ -8,6 +8,7 @@ program: morph.train
 resources: {cpus: 1, gpus: 0}
 args:
   preset: default
+  recipe: sac                # plain SAC, as in the paper (morph/recipes.py)
   envs: [env4]
   eval_envs: [env4]
   eval_every: 5000

@@ -7,8 +7,8 @@
 #        minutes of wall clock (--max-wall-time 1800), then the final 200-episode test.
 # Wall clock only means something with one training per core and nothing else running:
 # `python -m morph.sweep baselines/g_time_to_result.yaml --workers 2` on a 2-core machine, alone.
-# Each recipe under test is one value of the `recipe` variants below; `baseline` is the default
-# SAC of today, which the others must beat to become the default.
+# Each recipe under test (morph/recipes.py) is one of the variants below: `baseline` is plain SAC
+# (recipe sac, the default before recipes), `morph` the default recipe, which must beat it.
 experiment: g_time_to_result
 description: env steps and wall clock to 90 % on env4; the default job's success after 30 min
 program: morph.train
@@ -31,8 +31,9 @@ stages:
       seed: [0, 1, 2, 3, 4]
     variants:
       - name: baseline
-      - name: her4
-        args: {set: {sac.her_future_k: 4}}
+        args: {recipe: sac}
+      - name: morph
+        args: {recipe: morph}
   - name: default-job-30min
     tags: {target: env4}
     args:
@@ -46,8 +47,9 @@ stages:
       seed: [0, 1, 2]
     variants:
       - name: baseline
-      - name: her4
-        args: {set: {sac.her_future_k: 4}}
+        args: {recipe: sac}
+      - name: morph
+        args: {recipe: morph}
 sizes:
   full: {}
   smoke:

@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from morph.morphology import MAX_LINKS, Morphology, Sampler, is_sampler_spec, parse_env_list
+from morph.recipes import DEFAULT_RECIPE, LEGACY_RECIPE, RECIPES, get_recipe
 
 FINETUNE_MODES: tuple[str, ...] = ("full", "frozen-trunk", "heads")
 
@@ -56,6 +57,12 @@ class TrainConfig:
         "the backbone's size preset: default or tiny; for gru also paper (the paper's networks) "
         "and paper-ln (the same with LayerNorm critics)",
     )
+    recipe: str = option(
+        DEFAULT_RECIPE,
+        "training recipe (morph/recipes.py), under --set and --num-envs: "
+        + "; ".join(f"{name}: {r.summary}" for name, r in RECIPES.items()),
+        choices=tuple(RECIPES),
+    )
     envs: tuple[str, ...] = option(
         ("1-1", "env1"), "training morphologies: specs or one sampler", parse=split_specs
     )
@@ -69,7 +76,12 @@ class TrainConfig:
         unset=True,
     )
     seed: int = option(0, "seed of everything: envs, networks, buffer sampling, exploration")
-    num_envs: int = option(0, "arms stepped together (0: 2 per training morphology)")
+    num_envs: int = option(
+        0,
+        "arms stepped together (0: the recipe's arms per training morphology; "
+        + ", ".join(f"{name} {r.arms_per_morphology}" for name, r in RECIPES.items())
+        + ")",
+    )
     log_every: int = option(1_000, "env steps between rows of training metrics")
     eval_every: int = option(
         10_000, "env steps between periodic evaluations (0: only the final one)"
@@ -140,6 +152,14 @@ class TrainConfig:
     )
 
     def __post_init__(self) -> None:
+        recipe = get_recipe(self.recipe)
+        if recipe.backbones is not None and self.backbone not in recipe.backbones:
+            raise ValueError(
+                f"recipe {self.recipe!r} is defined for backbone {', '.join(recipe.backbones)} "
+                f"only; got backbone {self.backbone!r} (use recipe sac or morph)"
+            )
+        if recipe.preset is not None and self.preset == "default":
+            object.__setattr__(self, "preset", recipe.preset)  # the recipe's networks
         if self.total_steps <= 0:
             raise ValueError(f"total_steps must be positive; got {self.total_steps}")
         if self.log_every <= 0:
@@ -181,13 +201,15 @@ class TrainConfig:
                 raise ValueError(f"derived key {key!r} must be sac.FIELD or backbone.FIELD")
 
     def overrides(self, scope: str) -> tuple[str, ...]:
-        """The ``FIELD=VALUE`` overrides of ``scope`` (``"sac"`` or ``"backbone"``): the user's,
-        then the :attr:`derived` ones (so a derived value is what the run uses)."""
+        """The ``FIELD=VALUE`` overrides of ``scope`` (``"sac"`` or ``"backbone"``), the last of a
+        field winning: the recipe's (:mod:`morph.recipes`), the user's, then the :attr:`derived`
+        ones (so a user's value beats the recipe's and a derived value is what the run uses)."""
         given = self.sac_overrides if scope == "sac" else self.backbone_overrides
         chosen = [
             f"{k.partition('.')[2]}={v}" for k, v in self.derived if k.startswith(scope + ".")
         ]
-        return (*given, *chosen)
+        recipe = get_recipe(self.recipe).overrides() if scope == "sac" else ()
+        return (*recipe, *given, *chosen)
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (tuples become lists, tags and derived values dicts)."""
@@ -208,7 +230,8 @@ class TrainConfig:
                 f"unknown TrainConfig keys {sorted(unknown)}; expected {sorted(names)}"
             )
         hints = typing.get_type_hints(cls)
-        kwargs = {}
+        # A config.json from before recipes ran plain SAC: its recipe is the legacy one.
+        kwargs: dict[str, Any] = {"recipe": LEGACY_RECIPE}
         for key, value in data.items():
             if key in ("tags", "derived") and isinstance(value, Mapping):
                 value = sorted([k, v] for k, v in value.items())
@@ -239,17 +262,18 @@ class RunLayout:
         """Resolve the specs of ``config``."""
         train = parse_env_list(list(config.envs))
         evals = parse_env_list(list(config.eval_envs))
+        arms = get_recipe(config.recipe).arms_per_morphology
         if not isinstance(evals, list):
             raise ValueError("eval_envs must list morphologies, not a sampler")
         if isinstance(train, list):
             train_max = max(m.n_links for m in train)
             num_groups = len(train)
-            default_k = 2 * len(train)
+            default_k = arms * len(train)
             train_value: tuple[Morphology, ...] | Sampler = tuple(train)
         else:
             train_max = train.max_links
             num_groups = train_max
-            default_k = 8
+            default_k = 4 * arms
             train_value = train
         n_max = config.n_max or max([train_max, *(m.n_links for m in evals)])
         if n_max < train_max:

@@ -7,6 +7,7 @@ import pytest
 from morph.backbones import get_backbone
 from morph.config import RunLayout, TrainConfig, apply_overrides, split_specs
 from morph.morphology import PAPER_ENVS, MorphologySampler, parse_spec
+from morph.recipes import get_recipe
 from morph.sac import SACConfig
 
 
@@ -14,7 +15,8 @@ def test_default_is_the_papers_headline_experiment() -> None:
     layout = RunLayout.from_config(TrainConfig())
     assert [m.n_links for m in layout.train] == [2, 4]
     assert PAPER_ENVS["env4"] in layout.eval
-    assert layout.n_max == 4 and layout.num_envs == 4 and layout.num_groups == 2
+    assert layout.n_max == 4 and layout.num_groups == 2
+    assert layout.num_envs == 2 * get_recipe(TrainConfig().recipe).arms_per_morphology
 
 
 def test_json_round_trip() -> None:

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 from morph.cli import HelpFormatter, add_config_flags, config_values
 from morph.config import TrainConfig
+from morph.recipes import RECIPES
 from morph.run_dir import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
@@ -55,8 +56,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--updates-per-step",
         type=float,
         default=None,
-        help="gradient updates per arm-step (default: sac.updates_per_step, "
-        f"{UPDATES_PER_STEP_DEFAULT})",
+        help="gradient updates per arm-step (default: the recipe's; "
+        + ", ".join(
+            f"{name} {r.sac.get('updates_per_step', UPDATES_PER_STEP_DEFAULT)}"
+            for name, r in RECIPES.items()
+        )
+        + ")",
     )
     p.add_argument(
         "--compile",

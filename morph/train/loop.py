@@ -48,6 +48,7 @@ from morph.layout import VecObs
 from morph.morphology import Morphology
 from morph.nstep import NStepQueues
 from morph.progress import TrainingProgress
+from morph.recipes import describe as describe_recipe
 from morph.run_dir import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
@@ -345,6 +346,7 @@ class Trainer:
         print(
             f"morph.train: backbone={cfg.backbone}/{cfg.preset} envs={','.join(cfg.envs)} "
             f"K={self.layout.num_envs} n_max={self.layout.n_max} run_dir={self.run_dir}\n"
+            f"morph.train: recipe {describe_recipe(cfg.recipe)}\n"
             f"morph.train: parameters ({self.agent.finetune_mode}): "
             f"{describe_parameters(self.agent.parameter_counts())}",
             flush=True,

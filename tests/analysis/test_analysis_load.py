@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from analysis import stats
-from analysis.load import group_key, load_runs
+from analysis.load import group_key, load_runs, model_label
 from analysis.report import main
 
 
@@ -125,3 +125,17 @@ def test_a_derived_override_groups_with_the_same_override_given() -> None:
     assert group_key(old) == group_key(new) == group_key(chosen)
     eager = {"backbone": "gru", "seed": 3, "sac_overrides": ["compile=false"]}
     assert group_key(eager) != group_key(new)
+
+
+def test_a_run_from_before_recipes_groups_with_the_sac_recipe() -> None:
+    legacy = {"backbone": "gru", "seed": 0}
+    plain = {"backbone": "gru", "seed": 1, "recipe": "sac"}
+    morph = {"backbone": "gru", "seed": 2, "recipe": "morph"}
+    assert group_key(legacy) == group_key(plain) != group_key(morph)
+
+
+def test_model_label_names_preset_and_recipe() -> None:
+    assert model_label("gru", None) == model_label("gru", "default", "sac") == "gru"
+    assert model_label("gru", "paper", "paper") == "gru[paper]"
+    assert model_label("gnn", "default", "morph") == "gnn+morph"
+    assert model_label("mlp", "tiny", "morph") == "mlp[tiny]+morph"

@@ -12,6 +12,7 @@ SWEEP_DIR = REPO / "tests" / "sweep"
 """Where ``fake_train.py``, the sweep tests' stand-in training program, lives."""
 
 TINY = [
+    "--recipe", "sac",
     "--preset", "tiny",
     "--set", "sac.learning_starts=64",
     "--set", "sac.batch_size=32",
@@ -22,7 +23,8 @@ TINY = [
     "--log-every", "100",
     "--no-progress",
 ]  # fmt: skip
-"""A run of a few seconds: tiny networks, early updates, two-episode evaluations."""
+"""A run of a few seconds: plain SAC (one update per arm-step), tiny networks, early updates,
+two-episode evaluations."""
 
 TINY_RUN = [*TINY, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4"]
 """A tiny mlp run on the 3-link arm (add ``--total-steps`` and ``--run-dir``)."""

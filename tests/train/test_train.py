@@ -162,7 +162,8 @@ def test_fine_tune_carries_alpha_and_warms_up_for_one_batch(tmp_path: Path, caps
               "200", "--init-from", str(pre)]  # fmt: skip
     no_warmup = [a for a in TINY if a not in ("sac.learning_starts=64",)]
     no_warmup.remove("--set")  # the flag before "sac.learning_starts=64"
-    assert no_warmup[:2] == ["--preset", "tiny"] and "sac.batch_size=32" in no_warmup
+    assert no_warmup[:4] == ["--recipe", "sac", "--preset", "tiny"]
+    assert "sac.batch_size=32" in no_warmup
     ft = tmp_path / "ft"
     assert train.main([*no_warmup, *common, "--run-dir", str(ft)]) == 0
     config = json.loads((ft / CONFIG_FILE).read_text())
@@ -344,8 +345,10 @@ def test_resume_of_a_finished_run_is_a_no_op(tmp_path: Path, capsys) -> None:
 
 
 def _sac_overrides(*argv: str) -> tuple[str, ...]:
-    """What the run applies to SACConfig: the user's overrides, then the derived ones."""
-    return train.config_from_args(train.build_parser().parse_args(list(argv))).overrides("sac")
+    """What the run applies to SACConfig beyond plain SAC (recipe ``sac``): the user's overrides,
+    then the derived ones."""
+    args = train.build_parser().parse_args(["--recipe", "sac", *argv])
+    return train.config_from_args(args).overrides("sac")
 
 
 def test_auto_compile_is_a_derived_value_not_a_user_override(with_compiler) -> None:

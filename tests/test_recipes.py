@@ -1,0 +1,79 @@
+"""Tests of morph.recipes: what each recipe sets, and that the user's own choices beat it."""
+
+from __future__ import annotations
+
+import pytest
+
+from morph.config import RunLayout, TrainConfig, apply_overrides
+from morph.recipes import DEFAULT_RECIPE, LEGACY_RECIPE, RECIPES, get_recipe
+from morph.sac import SACConfig
+from morph.train.cli import build_parser, config_from_args
+
+
+def sac_of(config: TrainConfig) -> SACConfig:
+    """The SAC config a run of ``config`` trains with."""
+    return apply_overrides(SACConfig(), config.overrides("sac"), "sac")
+
+
+def test_the_default_recipe_is_morphs() -> None:
+    assert TrainConfig().recipe == DEFAULT_RECIPE == "morph"
+    sac = sac_of(TrainConfig())
+    assert (sac.her_future_k, sac.updates_per_step) == (4, 0.5)
+    layout = RunLayout.from_config(TrainConfig(envs=("1-1", "env1", "env4")))
+    assert layout.num_envs == 3 * 4
+
+
+def test_sac_recipe_is_plain_sac_and_two_arms_per_morphology() -> None:
+    config = TrainConfig(recipe="sac")
+    assert config.overrides("sac") == ()
+    assert sac_of(config) == SACConfig()
+    assert RunLayout.from_config(config).num_envs == 2 * 2
+    sampler = TrainConfig(recipe="sac", envs=("random:n=2-5",), eval_envs=("env1",))
+    assert RunLayout.from_config(sampler).num_envs == 8
+
+
+def test_the_users_values_beat_the_recipes() -> None:
+    config = TrainConfig(sac_overrides=("her_future_k=0", "batch_size=64"), num_envs=3)
+    sac = sac_of(config)
+    assert (sac.her_future_k, sac.updates_per_step, sac.batch_size) == (0, 0.5, 64)
+    assert RunLayout.from_config(config).num_envs == 3
+
+
+def test_the_command_line_layers_recipe_then_user() -> None:
+    parse = build_parser().parse_args
+    config = config_from_args(parse(["--recipe", "sac", "--updates-per-step", "0.25"]))
+    assert config.recipe == "sac" and sac_of(config).updates_per_step == 0.25
+    config = config_from_args(parse(["--set", "sac.her_future_k=2"]))
+    assert config.recipe == "morph" and sac_of(config).her_future_k == 2
+    with pytest.raises(SystemExit):
+        parse(["--recipe", "fast"])
+
+
+def test_paper_recipe_is_the_papers_networks_with_plain_sac() -> None:
+    config = TrainConfig(recipe="paper")
+    assert config.preset == "paper" and sac_of(config) == SACConfig()
+    assert TrainConfig(recipe="paper", preset="tiny").preset == "tiny"  # (smoke runs)
+    with pytest.raises(ValueError, match="recipe 'paper' is defined for backbone gru only"):
+        TrainConfig(recipe="paper", backbone="gnn")
+
+
+def test_unknown_recipe_names_the_accepted_ones() -> None:
+    with pytest.raises(ValueError, match="unknown recipe 'fast'; recipes: morph, sac, paper"):
+        TrainConfig(recipe="fast")
+    assert list(RECIPES) == ["morph", "sac", "paper"]
+    with pytest.raises(ValueError, match="unknown recipe"):
+        get_recipe("")
+
+
+def test_a_config_from_before_recipes_reads_as_plain_sac() -> None:
+    data = TrainConfig().to_json()
+    del data["recipe"]
+    config = TrainConfig.from_json(data)
+    assert config.recipe == LEGACY_RECIPE == "sac" and sac_of(config) == SACConfig()
+    assert TrainConfig.from_json(TrainConfig().to_json()).recipe == "morph"
+
+
+def test_recipe_values_are_valid_sac_fields() -> None:
+    for name, recipe in RECIPES.items():
+        apply_overrides(SACConfig(), recipe.overrides(), f"recipe {name}")  # raises if not
+        assert recipe.arms_per_morphology >= 1
