@@ -25,6 +25,7 @@ from morph.train import Trainer
 def _config(**sac: object) -> TrainConfig:
     over = {"learning_starts": 40, "batch_size": 16, **sac}
     return TrainConfig(
+        recipe="sac",  # (one update per arm-step: the update counts below)
         backbone="mlp",
         preset="tiny",
         envs=("env1",),
