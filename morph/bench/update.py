@@ -33,11 +33,17 @@ from morph.sac.config import ALPHA_MODES, SACConfig
 
 
 def synthetic_batch(
-    batch_size: int, n_max: int, *, seed: int = 0, device: torch.device | str = "cpu"
+    batch_size: int,
+    n_max: int,
+    *,
+    seed: int = 0,
+    device: torch.device | str = "cpu",
+    min_links: int = 1,
 ) -> Batch:
-    """A random :class:`Batch` with link counts uniform in ``1..n_max`` (real links first)."""
+    """A random :class:`Batch` with link counts uniform in ``min_links..n_max`` (real links
+    first)."""
     gen = torch.Generator().manual_seed(seed)
-    n_links = torch.randint(1, n_max + 1, (batch_size,), generator=gen)  # [B]
+    n_links = torch.randint(min_links, n_max + 1, (batch_size,), generator=gen)  # [B]
     mask = torch.arange(n_max)[None, :] < n_links[:, None]  # [B, N]
     zero = torch.tensor(0.0)
     tokens = torch.where(
@@ -91,19 +97,23 @@ def measure(args: argparse.Namespace) -> list[str]:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=args.n_max)
-    config = SACConfig(batch_size=args.batch_size, alpha_mode=args.alpha_mode)
+    config = SACConfig(batch_size=args.batch_size, alpha_mode=args.alpha_mode, compile=args.compile)
     backbone_config = apply_overrides(
         get_backbone(args.backbone).presets[args.preset], args.overrides, "backbone"
     )
     agent = SACAgent(
         args.backbone, spec, backbone_config, config, num_groups=args.n_max, device=device, seed=0
     )
-    batch = synthetic_batch(args.batch_size, args.n_max, device=device)
-    obs = synthetic_batch(args.num_envs, args.n_max, seed=1, device=device)
+    batch = synthetic_batch(args.batch_size, args.n_max, device=device, min_links=args.min_links)
+    obs = synthetic_batch(
+        args.num_envs, args.n_max, seed=1, device=device, min_links=args.min_links
+    )
     counts = agent.parameter_counts()
     lines = [
-        f"{args.backbone}/{args.preset}{''.join(' ' + o for o in args.overrides)} on {device} ({torch.get_num_threads()} threads), "
-        f"batch {args.batch_size}, n_max {args.n_max}, actor {counts['actor']} / critic "
+        f"{args.backbone}/{args.preset}{''.join(' ' + o for o in args.overrides)}"
+        f"{' compiled' if args.compile else ''} on {device} ({torch.get_num_threads()} threads), "
+        f"batch {args.batch_size}, n_max {args.n_max}, links {args.min_links}-{args.n_max}, "
+        f"actor {counts['actor']} / critic "
         f"{counts['critic']} parameters"
     ]
     update = time_calls(
@@ -142,6 +152,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--batch-size", type=int, default=256, help="transitions per update")
     p.add_argument("--n-max", type=int, default=4, help="links per arm at most (padded layout)")
+    p.add_argument(
+        "--min-links",
+        type=int,
+        default=1,
+        help="fewest links of a synthetic arm: link counts are uniform in MIN_LINKS..N_MAX "
+        "(--min-links N_MAX: every slot real)",
+    )
     p.add_argument("--num-envs", type=int, default=16, help="K arms for the act() timing")
     p.add_argument(
         "--alpha-mode", default="auto-shared", choices=ALPHA_MODES, help="SACConfig.alpha_mode"
@@ -152,6 +169,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--threads", type=int, default=None, help="torch.set_num_threads (default: keep)"
     )
     p.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
+    p.add_argument(
+        "--compile",
+        action="store_true",
+        help="torch.compile the update (SACConfig.compile; the warm-up calls compile it)",
+    )
     return p
 
 
@@ -173,6 +195,8 @@ def _check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
             p.error(f"--{name.replace('_', '-')} must be >= 1; got {getattr(args, name)}")
     if args.warmup < 0:
         p.error(f"--warmup must be >= 0; got {args.warmup}")
+    if not 1 <= args.min_links <= args.n_max:
+        p.error(f"--min-links must lie in [1, --n-max={args.n_max}]; got {args.min_links}")
     if args.threads is not None and args.threads < 1:
         p.error(f"--threads must be >= 1; got {args.threads}")
     if args.device not in ("cpu", "cuda") and not args.device.startswith("cuda:"):

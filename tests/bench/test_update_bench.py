@@ -7,7 +7,9 @@ import re
 import pytest
 
 from morph.bench import __main__ as dispatcher
+from morph.bench import update as update_bench
 from morph.bench.update import main, synthetic_batch
+from morph.sac import SACConfig
 
 
 def test_update_benchmark_runs_and_reports_medians(capsys: pytest.CaptureFixture[str]) -> None:
@@ -29,6 +31,8 @@ def test_update_benchmark_runs_and_reports_medians(capsys: pytest.CaptureFixture
         ["--repeats", "0"],
         ["--alpha-mode", "sometimes"],
         ["--device", "tpu"],
+        ["--n-max", "3", "--min-links", "4"],
+        ["--min-links", "0"],
     ],
 )
 def test_bad_arguments_are_refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
@@ -44,6 +48,8 @@ def test_synthetic_batch_follows_the_layout() -> None:
     assert not (b.mask[:, 1:] & ~b.mask[:, :-1]).any()  # real links first
     assert (b.tokens[~b.mask] == 0).all() and (b.actions[~b.mask] == 0).all()
     assert (b.group == n - 1).all()
+    full = synthetic_batch(16, 4, seed=3, min_links=4)
+    assert full.mask.all() and (full.group == 3).all()
 
 
 def test_a_preset_variant_is_timed(capsys: pytest.CaptureFixture[str]) -> None:
@@ -53,3 +59,21 @@ def test_a_preset_variant_is_timed(capsys: pytest.CaptureFixture[str]) -> None:
     assert "gnn/tiny graph=sparse" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         main(["--backbone", "gnn", "--set", "no_such_field=1"])
+
+
+def test_compile_times_the_compiled_update(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    seen: list[bool] = []
+    real = update_bench.SACAgent
+
+    def spy(*args: object, **kwargs: object) -> object:
+        seen.append(next(a for a in args if isinstance(a, SACConfig)).compile)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(update_bench, "SACAgent", spy)
+    monkeypatch.setattr(update_bench, "time_calls", lambda fn, **_: [1e-3])  # (no compiling)
+    argv = ["--backbone", "mlp", "--preset", "tiny", "--n-max", "2", "--batch-size", "4",
+            "--num-envs", "2", "--compile"]  # fmt: skip
+    assert main(argv) == 0 and seen == [True]
+    assert "mlp/tiny compiled on cpu" in capsys.readouterr().out
