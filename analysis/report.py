@@ -243,7 +243,7 @@ def build_report(
         rep.table(
             summary,
             "sample_complexity",
-            f"Env steps to {labels.percent(threshold)} success (median, IQR) and ratio to scratch",
+            f"Env steps and wall-clock seconds (_s) to {labels.percent(threshold)} success (median, IQR) and ratio to scratch",
             floatfmt=".3g",
         )
         censored = int((~per_run["reached"].astype(bool)).sum())

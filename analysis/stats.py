@@ -125,16 +125,22 @@ def steps_to_threshold(
 def sample_complexity(
     curves: pd.DataFrame, table: RunTable, threshold: float = DEFAULT_THRESHOLD
 ) -> pd.DataFrame:
-    """Steps to ``threshold`` per run; runs that never got there count as their total steps.
+    """Steps (and wall-clock seconds) to ``threshold`` per run; runs that never got there count
+    as their total steps (and their whole wall time).
+
+    ``seconds`` is the run's own ``metrics.csv`` ``wall_time`` at its first evaluation at or after
+    the crossing step (evaluations included, as the run spent them); for a run that never got
+    there, its last ``wall_time``; NaN where the run logged none.
 
     Returns:
-        Columns ``GROUP + seed, run, steps, reached, budget`` (``budget``: what a run that
-        never got there counts as, its total steps).
+        Columns ``GROUP + seed, run, steps, seconds, reached, budget`` (``budget``: what a run
+        that never got there counts as, its total steps).
     """
-    cols = [*GROUP, "seed", "run", "steps", "reached", "budget"]
+    cols = [*GROUP, "seed", "run", "steps", "seconds", "reached", "budget"]
     if curves.empty:
         return pd.DataFrame(columns=cols)
     total = table.runs.set_index("run")["total_steps"]
+    clock = _evaluation_clock(table)
     rows = []
     for run, r in curves.groupby("run", sort=True):
         r = r.sort_values("step")
@@ -148,11 +154,37 @@ def sample_complexity(
                 **{c: first[c] for c in (*GROUP, "seed")},
                 "run": run,
                 "steps": steps,
+                "seconds": _seconds_at(clock.get(run), steps, reached),
                 "reached": reached,
                 "budget": float(censor),
             }
         )
     return pd.DataFrame(rows, columns=cols)
+
+
+def _evaluation_clock(table: RunTable) -> dict[str, pd.DataFrame]:
+    """Per run, its ``(step, wall_time)`` rows of :data:`SUCCESS_METRIC` (any morphology) and
+    its last ``wall_time`` of all rows, sorted by step."""
+    m = table.metrics
+    if m.empty or "wall_time" not in m.columns:
+        return {}
+    out = {}
+    for run, g in m.groupby("run", sort=False):
+        evals = g[g["metric"] == SUCCESS_METRIC][["step", "wall_time"]].astype(float)
+        last = pd.DataFrame({"step": [np.inf], "wall_time": [float(g["wall_time"].max())]})
+        out[str(run)] = pd.concat([evals.sort_values("step"), last], ignore_index=True)
+    return out
+
+
+def _seconds_at(clock: pd.DataFrame | None, steps: float, reached: bool) -> float:
+    """The wall time of the first evaluation at or after ``steps`` (the last wall time of a run
+    that never reached the threshold)."""
+    if clock is None:
+        return float("nan")
+    if not reached:
+        return float(clock["wall_time"].iloc[-1])
+    after = clock[clock["step"] >= steps]
+    return float(after["wall_time"].iloc[0])
 
 
 def iqr_summary(values: Sequence[float]) -> tuple[float, float, float]:
@@ -163,7 +195,8 @@ def iqr_summary(values: Sequence[float]) -> tuple[float, float, float]:
 
 
 def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
-    """Median and IQR of steps-to-threshold per group of seeds, and the ratio to scratch.
+    """Median and IQR of steps-to-threshold per group of seeds (and of the wall-clock seconds:
+    ``median_s``, ``q25_s``, ``q75_s``), and the ratio to scratch.
 
     ``ratio_to_scratch`` is the group's median over the ``scratch`` median of the same panel (the
     scratch group of the same ``variant``, or the panel's one scratch group);
@@ -181,6 +214,9 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
         "median",
         "q25",
         "q75",
+        "median_s",
+        "q25_s",
+        "q75_s",
         "median_censored",
         "ratio_to_scratch",
         "improvement_pct",
@@ -191,6 +227,10 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for key, g in per_run.groupby(list(GROUP), dropna=False, sort=True):
         med, q25, q75 = iqr_summary(g["steps"])
+        seconds = g["seconds"].astype(float) if "seconds" in g else pd.Series([np.nan])
+        med_s, q25_s, q75_s = (
+            iqr_summary(seconds) if seconds.notna().all() else (np.nan, np.nan, np.nan)
+        )
         rows.append(
             {
                 **dict(zip(GROUP, key, strict=True)),
@@ -200,6 +240,9 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
                 "median": med,
                 "q25": q25,
                 "q75": q75,
+                "median_s": med_s,
+                "q25_s": q25_s,
+                "q75_s": q75_s,
                 "median_censored": not 2 * int(g["reached"].sum()) > len(g),
             }
         )
@@ -209,7 +252,7 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
     out["ratio_to_scratch"] = exact / np.asarray(base, dtype=float)
     out["improvement_pct"] = 100.0 * (1.0 - out["ratio_to_scratch"])
     out["reduction_factor"] = 1.0 / out["ratio_to_scratch"]
-    return no_interval(out[cols], ["q25", "q75"])
+    return no_interval(out[cols], ["q25", "q75", "q25_s", "q75_s"])
 
 
 def _scratch_median(summary: pd.DataFrame, exact: pd.Series, row: pd.Series) -> float:

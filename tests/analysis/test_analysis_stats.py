@@ -65,7 +65,12 @@ def test_sample_complexity_median_iqr_and_ratio_by_hand(transfer_root: Path) -> 
         1000.0,
     ]  # the last one censored at its length
     assert pre["reached"].tolist() == [True, True, True, False]
+    # wall_time is step / 100 in these runs; the censored one counts its whole wall time
+    assert scratch["seconds"].tolist() == [1.0, 2.0, 3.0, 4.0]
+    assert pre["seconds"].tolist() == [0.5, 1.0, 1.5, 10.0]
     summary = stats.summarise_sample_complexity(per_run).set_index("condition")
+    assert summary.loc["scratch", ["median_s", "q25_s", "q75_s"]].tolist() == [2.5, 1.75, 3.25]
+    assert summary.loc["pretrained-4", "median_s"] == pytest.approx(1.25)
     # linear-interpolated percentiles of [100, 200, 300, 400]: 175, 250, 325
     assert summary.loc["scratch", ["median", "q25", "q75"]].tolist() == [250.0, 175.0, 325.0]
     # [50, 100, 150, 1000]: median 125, q25 = 50 + 0.75 * 50 = 87.5, q75 = 150 + 0.25 * 850 = 362.5
