@@ -70,8 +70,8 @@ class TrainConfig:
         ("1-1", "env1", "env4"), "evaluation morphologies", parse=split_specs
     )
     total_steps: int = option(
-        60_000,
-        "env steps over all arms (default: 60000; with --resume, the run's own); with --resume, "
+        100_000,
+        "env steps over all arms (default: 100000; with --resume, the run's own); with --resume, "
         "a larger value than the run's extends it, even once it has finished",
         unset=True,
     )
