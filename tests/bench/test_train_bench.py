@@ -106,3 +106,14 @@ def test_bad_arguments_are_refused(capsys: pytest.CaptureFixture[str]) -> None:
         with pytest.raises(SystemExit):
             train_bench.main(argv)
     assert "must" in capsys.readouterr().err
+
+
+def test_morph_rows_run_plain_sac_whatever_the_default_recipe() -> None:
+    from morph.bench.train.cases import Case, morph_train_config
+    from morph.config import apply_overrides
+    from morph.sac import SACConfig
+
+    config = morph_train_config(Case("gru", arms=4), 100, 50, 0, "cpu")
+    assert config.recipe == "sac" and config.num_envs == 4
+    sac = apply_overrides(SACConfig(), config.overrides("sac"), "sac")
+    assert (sac.her_future_k, sac.updates_per_step, sac.n_step) == (0, 1.0, 1)  # SB3's work

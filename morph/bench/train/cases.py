@@ -118,6 +118,7 @@ def morph_train_config(
 ) -> TrainConfig:
     """The :class:`TrainConfig` of a morph row: a short run with no evaluation or checkpoint."""
     return TrainConfig(
+        recipe="sac",  # plain SAC: the equal work of the SB3 row (no relabelling)
         backbone=case.backbone,
         preset="default",
         envs=case.envs,

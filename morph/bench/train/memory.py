@@ -42,7 +42,8 @@ def _max_rss_mb() -> float:
 
 
 def memory_child(steps: int) -> dict[str, Any]:
-    """Peak RSS of a default training run (``TrainConfig()``: gru, ``1-1`` + ``env1``, K = 4).
+    """Peak RSS of a default training run (``TrainConfig()``: gru, ``1-1`` + ``env1``, the default
+    recipe's arms).
 
     The replay buffer is preallocated but its pages only become resident as it fills, so a short
     run would understate the peak of the full one. The buffer is therefore filled to its default
@@ -85,7 +86,8 @@ def memory_child(steps: int) -> dict[str, Any]:
         capacity = buf.capacity
         per_transition = buf.memory_bytes_per_transition()
     return {
-        "config": "TrainConfig() defaults: gru/default, envs 1-1 + env1, K=4, 100k steps",
+        "config": f"TrainConfig() defaults: {default.backbone}/{default.preset}, recipe "
+        f"{default.recipe}, envs {' + '.join(default.envs)}, K={trainer.layout.num_envs}",
         "capacity": capacity,
         "n_max": n,
         "bytes_per_transition": per_transition,
