@@ -4,7 +4,9 @@ A recipe is a layer of defaults under the user's own choices: its SAC values com
 ``--set sac.FIELD=VALUE`` overrides (:meth:`morph.config.TrainConfig.overrides`), so an override
 always wins, and its number of arms per training morphology applies only where ``--num-envs`` is
 left at 0. The run's ``config.json`` records the recipe's name; :func:`describe` prints what it
-sets.
+sets. A run that resumes, and the analysis that groups runs, read the values from this table by
+that name, so a recipe's values never change once runs exist: a better recipe gets a new name
+(and may become :data:`DEFAULT_RECIPE`).
 
 * ``morph`` (the default): the settings chosen by the time-to-result measurements
   (``baselines/g_time_to_result.yaml``, ``docs/learning.md``): hindsight relabelling of the reach
