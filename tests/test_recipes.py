@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
+from reliability.tiny import TINY  # tests/reliability/tiny.py
 
 from morph.config import RunLayout, TrainConfig, apply_overrides
 from morph.recipes import DEFAULT_RECIPE, LEGACY_RECIPE, RECIPES, get_recipe
@@ -77,3 +81,19 @@ def test_recipe_values_are_valid_sac_fields() -> None:
     for name, recipe in RECIPES.items():
         apply_overrides(SACConfig(), recipe.overrides(), f"recipe {name}")  # raises if not
         assert recipe.arms_per_morphology >= 1
+
+
+def test_a_tiny_run_trains_with_the_default_recipe(tmp_path: Path) -> None:
+    from morph import train
+    from morph.checkpoint import load_checkpoint
+    from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE
+
+    flags = [a for a in TINY if a not in ("--recipe", "sac")]  # the default recipe
+    run = tmp_path / "run"
+    argv = [*flags, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4",
+            "--total-steps", "400", "--run-dir", str(run)]  # fmt: skip
+    assert train.main(argv) == 0
+    config = json.loads((run / CONFIG_FILE).read_text())
+    assert config["recipe"] == "morph" and config["sac"]["her_future_k"] == 4
+    state = load_checkpoint(run / CHECKPOINT_FILE)
+    assert state["agent"]["num_updates"] == (400 - 64) // 2  # 0.5 updates per arm-step from 64
