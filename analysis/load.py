@@ -27,7 +27,7 @@ from typing import Any
 import pandas as pd
 
 from morph.config import TrainConfig
-from morph.recipes import LEGACY_RECIPE
+from morph.recipes import LEGACY_RECIPE, RECIPES
 from morph.run_dir import (
     CONFIG_FILE,
     DONE_FILE,
@@ -85,8 +85,16 @@ DEFAULT_PRESET: str = "default"
 """The preset whose runs are labelled by the bare backbone name."""
 
 
-PLAIN_RECIPES: tuple[str, ...] = (LEGACY_RECIPE, "paper")
-"""Recipes of plain SAC (:mod:`morph.recipes`), whose runs carry no recipe in their label."""
+def _is_plain_sac(recipe: object) -> bool:
+    """Whether ``recipe`` trains as plain SAC (no SAC values and the arms of the legacy recipe):
+    ``sac`` and ``paper``, whose runs carry no recipe in their label."""
+    known = RECIPES.get(str(recipe))
+    legacy = RECIPES[LEGACY_RECIPE]
+    return (
+        known is not None
+        and not known.sac
+        and (known.arms_per_morphology == legacy.arms_per_morphology)
+    )
 
 
 def model_label(backbone: object, preset: object, recipe: object = None) -> str:
@@ -99,7 +107,7 @@ def model_label(backbone: object, preset: object, recipe: object = None) -> str:
     label = str(backbone)
     if preset is not None and preset != "" and preset != DEFAULT_PRESET:
         label = f"{label}[{preset}]"
-    if recipe is not None and recipe not in PLAIN_RECIPES:
+    if recipe is not None and not _is_plain_sac(recipe):
         label = f"{label}+{recipe}"
     return label
 

@@ -227,7 +227,7 @@ def summarise_sample_complexity(per_run: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for key, g in per_run.groupby(list(GROUP), dropna=False, sort=True):
         med, q25, q75 = iqr_summary(g["steps"])
-        seconds = g["seconds"].astype(float) if "seconds" in g else pd.Series([np.nan])
+        seconds = g["seconds"].astype(float)
         med_s, q25_s, q75_s = (
             iqr_summary(seconds) if seconds.notna().all() else (np.nan, np.nan, np.nan)
         )
