@@ -1,8 +1,17 @@
-"""Hindsight goal relabelling for the reach task ("future" strategy, Andrychowicz et al. 2017).
+"""Hindsight goal relabelling for the reach task (Andrychowicz et al. 2017).
 
 When an arm's episode ends, each of its transitions ``t`` is copied ``k`` times with the goal
-replaced by a fingertip position the same episode reached later, at a step ``t' > t`` drawn
-uniformly. Everything that depends on the goal is recomputed from the stored fingertip trajectory
+replaced by one drawn from what the same episode did later, at a step ``t' > t`` drawn uniformly:
+
+* ``"future"`` (the paper's strategy): the fingertip position at ``t'``;
+* ``"window"``: the centre of the fingertip's bounding box over the :data:`HOLD_STEPS` steps that
+  end at ``t'``. The reach task pays its bonus only after the fingertip stayed ``HOLD_STEPS``
+  consecutive steps inside the goal square, which an exploring arm that jitters around one place
+  rarely does around any single point it visited; it does around the centre of its jitter
+  whenever the jitter fits in the square, so this goal turns such stretches into relabelled
+  successes (the "future" goal needs the jitter to fit in half the square).
+
+Everything that depends on the goal is recomputed from the stored fingertip trajectory
 exactly as :class:`morph.envs.task.ReachEpisode` computes it, so a relabelled transition is one
 the env could have produced with that goal (the arm's motion does not depend on the goal):
 
@@ -27,6 +36,7 @@ import numpy as np
 from morph.envs.task import HORIZON, goal_side
 from morph.layout import GLOBAL_DIM, HOLD_STEPS, SUCCESS_BONUS, TOKEN_DIM, VecObs
 from morph.morphology import Morphology
+from morph.sac.config import HER_STRATEGIES
 
 
 @dataclass
@@ -113,22 +123,50 @@ def hold_counts(tips: np.ndarray, goals: np.ndarray, half_side: float) -> np.nda
     return steps[None, :] - last_out
 
 
+def window_centres(tips: np.ndarray, span: int = HOLD_STEPS) -> np.ndarray:
+    """Centre of the fingertip's bounding box over the ``span`` steps ending at each step.
+
+    Args:
+        tips: ``[T + 1, 2]`` fingertip positions of states ``0 ... T``.
+        span: the window's length; a window never reaches back past step 1 (the hold counter is
+            0 at the reset state, so step 0 never counts towards a hold).
+
+    Returns:
+        ``[T + 1, 2]``: row ``e`` is the centre of ``tips[max(1, e - span + 1) ... e]`` (row 0:
+        ``tips[0]``). A goal there is held at step ``e`` exactly when that box fits in the goal
+        square and the window is ``span`` steps long.
+    """
+    low, high = tips.copy(), tips.copy()  # [T + 1, 2] each
+    ends = np.arange(tips.shape[0])  # [T + 1]
+    for back in range(1, span):
+        start = ends - back  # [T + 1]
+        ok = start >= 1
+        low[ok] = np.minimum(low[ok], tips[start[ok]])
+        high[ok] = np.maximum(high[ok], tips[start[ok]])
+    return 0.5 * (low + high)
+
+
 def relabel_episode(
     record: EpisodeRecord,
     k: int,
     rng: np.random.Generator,
     *,
     horizon: int = HORIZON,
+    strategy: str = "future",
 ) -> Relabelled | None:
-    """``k`` "future" relabellings of every transition of a finished episode (see the module
-    docstring); ``None`` when there is nothing to relabel.
+    """``k`` relabellings of every transition of a finished episode (see the module docstring);
+    ``None`` when there is nothing to relabel.
 
     Args:
         record: the episode, with ``len(tokens) == len(actions) + 1``.
         k: copies per transition.
         rng: draws the future steps.
         horizon: the env's episode length (where an episode without success is truncated).
+        strategy: how a relabelled goal is made from the future step: one of
+            :data:`HER_STRATEGIES`.
     """
+    if strategy not in HER_STRATEGIES:
+        raise ValueError(f"strategy must be one of {HER_STRATEGIES}; got {strategy!r}")
     steps = len(record.actions)
     if k <= 0 or steps == 0:
         return None
@@ -145,7 +183,7 @@ def relabel_episode(
     tips = points[:, n - 1]  # [T + 1, 2]
     t = np.repeat(np.arange(steps), k)  # [M] the transition relabelled
     future = rng.integers(t + 1, steps + 1)  # [M] a later step, uniform in t+1 ... T
-    goals = tips[future]  # [M, 2]
+    goals = (tips if strategy == "future" else window_centres(tips))[future]  # [M, 2]
     hold = hold_counts(tips, goals, 0.5 * goal_side(m))  # [M, T + 1]
     success = hold >= HOLD_STEPS  # [M, T + 1]
     first = np.where(success.any(axis=1), success.argmax(axis=1), steps + 1)  # [M]
@@ -191,12 +229,18 @@ class Hindsight:
         rng: draws the future steps (its own stream, so relabelling leaves every other draw of a
             run unchanged).
         horizon: the env's episode length.
+        strategy: the goal strategy (``sac.her_strategy``), one of :data:`HER_STRATEGIES`.
     """
 
-    def __init__(self, k: int, rng: np.random.Generator, horizon: int = HORIZON) -> None:
+    def __init__(
+        self, k: int, rng: np.random.Generator, horizon: int = HORIZON, strategy: str = "future"
+    ) -> None:
+        if strategy not in HER_STRATEGIES:
+            raise ValueError(f"strategy must be one of {HER_STRATEGIES}; got {strategy!r}")
         self.k = k
         self.rng = rng
         self.horizon = horizon
+        self.strategy = strategy
         self.records: list[EpisodeRecord] = []
 
     def start(self, obs: VecObs, morphologies: list[Morphology], groups: list[int]) -> None:
@@ -231,7 +275,9 @@ class Hindsight:
             record.actions.append(np.asarray(actions[i], dtype=np.float32).copy())
             record.tokens.append(stored_next.tokens[i].copy())
             if done[i]:
-                relabelled = relabel_episode(record, self.k, self.rng, horizon=self.horizon)
+                relabelled = relabel_episode(
+                    record, self.k, self.rng, horizon=self.horizon, strategy=self.strategy
+                )
                 if relabelled is not None:
                     out.append(relabelled)
                 self.records[i] = EpisodeRecord(

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from morph.envs import PlanarReacherEnv
-from morph.her import EpisodeRecord, hold_counts, relabel_episode
+from morph.envs.task import goal_side
+from morph.her import EpisodeRecord, hold_counts, relabel_episode, window_centres
 from morph.layout import HOLD_STEPS, SUCCESS_BONUS, split_flat_obs
 from morph.morphology import THETA_MAX, parse_spec
 
@@ -62,12 +63,15 @@ def _replay(spec: str, seed: int, steps: int, stop_at: int, goal: np.ndarray) ->
     return out
 
 
+@pytest.mark.parametrize("strategy", ["future", "window"])
 @pytest.mark.parametrize("spec", ["env4", "env3", "0.5-1.5"])
-def test_relabelled_transitions_are_what_the_env_gives_for_that_goal(spec: str) -> None:
+def test_relabelled_transitions_are_what_the_env_gives_for_that_goal(
+    spec: str, strategy: str
+) -> None:
     steps, stop_at, seed = 150, 40, 3
     record = _record(spec, seed, steps, stop_at)
     n = parse_spec(spec).n_links
-    out = relabel_episode(record, 4, np.random.default_rng(0), horizon=steps)
+    out = relabel_episode(record, 4, np.random.default_rng(0), horizon=steps, strategy=strategy)
     assert out is not None and len(out) > 0
     if not parse_spec(spec).noisy:  # (a noisy arm drifts even at rest)
         assert out.terminated.any(), "a resting arm holds some relabelled goal for 50 steps"
@@ -134,3 +138,54 @@ def test_record_round_trips_through_its_state() -> None:
 def test_nothing_to_relabel() -> None:
     record = EpisodeRecord(parse_spec("env4"), 0)
     assert relabel_episode(record, 4, np.random.default_rng(0)) is None
+
+
+def test_window_centres_match_a_direct_loop() -> None:
+    tips = np.random.default_rng(2).uniform(-1, 1, size=(80, 2))
+    got = window_centres(tips, span=7)
+    np.testing.assert_array_equal(got[0], tips[0])
+    for e in range(1, 80):
+        window = tips[max(1, e - 6) : e + 1]
+        np.testing.assert_allclose(got[e], 0.5 * (window.min(0) + window.max(0)))
+
+
+def _oscillating(spec: str, amplitude: float, steps: int = 120) -> EpisodeRecord:
+    """An episode whose first two joints swing one way and back, every other step, by
+    ``amplitude`` of the action range (the others at rest): the fingertip jumps between two
+    points and never stops in between."""
+    env = PlanarReacherEnv(spec, horizon=steps)
+    n = env.n_links
+    obs, _ = env.reset(seed=0)
+    record = EpisodeRecord(parse_spec(spec), group=0)
+    record.tokens.append(_pad(split_flat_obs(obs, n)[0]))
+    for t in range(steps):
+        a = np.zeros(n, dtype=np.float32)
+        a[:2] = amplitude if t % 2 == 0 else -amplitude
+        obs, *_ = env.step(a * THETA_MAX)
+        record.actions.append(np.concatenate([a, np.zeros(N_MAX - n, np.float32)]))
+        record.tokens.append(_pad(split_flat_obs(obs, n)[0]))
+    env.close()
+    return record
+
+
+def test_window_goals_turn_a_jitter_into_successes_that_future_goals_miss() -> None:
+    spec = "env4"
+    record = _oscillating(spec, amplitude=0.6)
+    n = parse_spec(spec).n_links
+    tips = np.stack(record.tokens)[1:, n - 1, 0:2].astype(np.float64)  # [T, 2] after the reset
+    jitter = (tips.max(axis=0) - tips.min(axis=0)).max()  # the widest swing along either axis
+    half = 0.5 * goal_side(parse_spec(spec))
+    assert half < jitter < 2 * half, "the swing must fit the square, but not half of it"
+    rng = np.random.default_rng(0)
+    future = relabel_episode(record, 4, rng, horizon=120, strategy="future")
+    window = relabel_episode(record, 4, rng, horizon=120, strategy="window")
+    assert future is not None and window is not None
+    assert not future.terminated.any()
+    assert window.terminated.any()
+    assert (window.reward[window.terminated] > SUCCESS_BONUS - 2).all()
+
+
+def test_an_unknown_strategy_names_the_accepted_ones() -> None:
+    record = _record("env4", 0, 10, 5)
+    with pytest.raises(ValueError, match=r"strategy must be one of \('future', 'window'\)"):
+        relabel_episode(record, 4, np.random.default_rng(0), strategy="final")

@@ -27,6 +27,10 @@ CriticMode = Literal["polyak", "crossq"]
 CRITIC_MODES: tuple[str, ...] = ("polyak", "crossq")
 """Accepted values of :attr:`SACConfig.critic_loss`."""
 
+HerStrategy = Literal["future", "window"]
+HER_STRATEGIES: tuple[str, ...] = ("future", "window")
+"""Accepted values of :attr:`SACConfig.her_strategy` (the goals of :mod:`morph.her`)."""
+
 MatmulPrecision = Literal["highest", "high", "medium"]
 MATMUL_PRECISIONS: tuple[str, ...] = ("highest", "high", "medium")
 """Accepted values of :attr:`SACConfig.matmul_precision` (``torch.set_float32_matmul_precision``)."""
@@ -131,6 +135,13 @@ class SACConfig:
     counter, reward and ``terminated`` recomputed. ``0`` turns it off. Relabelled transitions
     share the replay buffer with the real ones and earn no gradient updates of their own."""
 
+    her_strategy: HerStrategy = "future"
+    """Which goal a relabelled copy gets (:mod:`morph.her`): ``"future"``, the fingertip position
+    at a later step of the episode (Andrychowicz et al.); ``"window"``, the centre of the
+    fingertip's bounding box over the ``HOLD_STEPS`` steps ending at that later step, which makes
+    an arm that jitters in one place a relabelled success whenever the jitter fits in the goal
+    square. Only read when ``her_future_k > 0``."""
+
     compile: bool = False
     """Compile the update's two loss computations (critic, actor) with ``torch.compile`` at the
     first update, which then also pays for the compilation (far longer with an empty inductor
@@ -180,6 +191,10 @@ class SACConfig:
         if self.critic_loss not in CRITIC_LOSSES:
             raise ValueError(
                 f"critic_loss must be one of {CRITIC_LOSSES}; got {self.critic_loss!r}"
+            )
+        if self.her_strategy not in HER_STRATEGIES:
+            raise ValueError(
+                f"her_strategy must be one of {HER_STRATEGIES}; got {self.her_strategy!r}"
             )
         if self.critic_mode not in CRITIC_MODES:
             raise ValueError(f"critic_mode must be one of {CRITIC_MODES}; got {self.critic_mode!r}")

@@ -164,6 +164,7 @@ class Trainer:
                 self.sac_config.her_future_k,
                 seeding.generator(config.seed, seeding.HINDSIGHT),
                 self.env.horizon,
+                self.sac_config.her_strategy,
             )
         self.step = 0
         self.wall_time = 0.0

@@ -16,6 +16,7 @@ def test_defaults_are_the_documented_ones():
     assert cfg.alpha_mode == "auto-shared"
     assert cfg.target_entropy_per_joint == -1.0
     assert (cfg.critic_loss, cfg.huber_delta) == ("mse", 1.0)
+    assert (cfg.her_future_k, cfg.her_strategy) == (0, "future")
     assert isinstance(cfg.learning_starts, int) and isinstance(cfg.buffer_size, int)
 
 
@@ -39,6 +40,7 @@ def test_defaults_are_the_documented_ones():
         ("target_update_interval", 0, "target_update_interval must be >= 1"),
         ("critic_loss", "l1", "critic_loss must be one of"),
         ("huber_delta", 0.0, "huber_delta must be > 0"),
+        ("her_strategy", "final", r"her_strategy must be one of \('future', 'window'\)"),
     ],
 )
 def test_bad_values_raise_clear_errors(field, value, match):
