@@ -8,7 +8,7 @@
 # Wall clock only means something with one training per core and nothing else running:
 # `python -m morph.sweep baselines/g_time_to_result.yaml --workers 2` on a 2-core machine, alone.
 # Each recipe under test (morph/recipes.py) is one of the variants below: `baseline` is plain SAC
-# (recipe sac, the default before recipes), `morph` the default recipe, which must beat it.
+# (recipe sac, the default before recipes), `morph` and `morph2` the recipes that must beat it.
 experiment: g_time_to_result
 description: env steps and wall clock to 90 % on env4; the default job's success after 30 min
 program: morph.train
@@ -34,6 +34,8 @@ stages:
         args: {recipe: sac}
       - name: morph
         args: {recipe: morph}
+      - name: morph2
+        args: {recipe: morph2}
   - name: default-job-30min
     tags: {target: env4}
     args:
@@ -50,6 +52,8 @@ stages:
         args: {recipe: sac}
       - name: morph
         args: {recipe: morph}
+      - name: morph2
+        args: {recipe: morph2}
 sizes:
   full: {}
   smoke:

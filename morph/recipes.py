@@ -14,6 +14,10 @@ that name, so a recipe's values never change once runs exist: a better recipe ge
   fewer updates per arm-step buy more (and more varied) experience for the same update budget,
   which is what bounds a CPU run's wall clock; relabelling turns the failed early episodes into
   successes at other goals.
+* ``morph2``: ``morph`` with the actor's and critics' learning rates at 1e-3 (not 3e-4) and
+  ``gamma`` 0.98 (not 0.99). On ``env4`` it first reaches 90 % in about a third of ``morph``'s
+  steps; like every recipe measured, its success then dips for a while as the temperature falls
+  (``docs/learning.md``).
 * ``sac``: plain Soft Actor-Critic (Haarnoja et al. 2018: one update per arm-step, no
   relabelling), two arms per morphology. Every run written before recipes existed used it, so a
   ``config.json`` without a ``recipe`` key reads as ``sac`` (:data:`LEGACY_RECIPE`).
@@ -59,6 +63,19 @@ RECIPES: Mapping[str, Recipe] = MappingProxyType(
             summary="hindsight relabelling (4 future goals), 4 arms per morphology, "
             "0.5 updates per arm-step",
             sac=MappingProxyType({"her_future_k": "4", "updates_per_step": "0.5"}),
+            arms_per_morphology=4,
+        ),
+        "morph2": Recipe(
+            summary="morph with actor and critic learning rates 1e-3 and gamma 0.98",
+            sac=MappingProxyType(
+                {
+                    "her_future_k": "4",
+                    "updates_per_step": "0.5",
+                    "actor_lr": "0.001",
+                    "critic_lr": "0.001",
+                    "gamma": "0.98",
+                }
+            ),
             arms_per_morphology=4,
         ),
         "sac": Recipe(summary="plain SAC: 1 update per arm-step, 2 arms per morphology"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -25,6 +26,15 @@ def test_the_default_recipe_is_morphs() -> None:
     assert (sac.her_future_k, sac.updates_per_step) == (4, 0.5)
     layout = RunLayout.from_config(TrainConfig(envs=("1-1", "env1", "env4")))
     assert layout.num_envs == 3 * 4
+
+
+def test_morph2_is_morph_with_faster_learning_rates_and_a_shorter_horizon() -> None:
+    morph, morph2 = sac_of(TrainConfig(recipe="morph")), sac_of(TrainConfig(recipe="morph2"))
+    assert (morph2.actor_lr, morph2.critic_lr, morph2.gamma) == (1e-3, 1e-3, 0.98)
+    assert morph2.alpha_lr == morph.alpha_lr == SACConfig().alpha_lr
+    rest = {"actor_lr": 3e-4, "critic_lr": 3e-4, "gamma": 0.99}
+    assert dataclasses.replace(morph2, **rest) == morph
+    assert RunLayout.from_config(TrainConfig(recipe="morph2")).num_envs == 2 * 4
 
 
 def test_sac_recipe_is_plain_sac_and_two_arms_per_morphology() -> None:
@@ -62,9 +72,11 @@ def test_paper_recipe_is_the_papers_networks_with_plain_sac() -> None:
 
 
 def test_unknown_recipe_names_the_accepted_ones() -> None:
-    with pytest.raises(ValueError, match="unknown recipe 'fast'; recipes: morph, sac, paper"):
+    with pytest.raises(
+        ValueError, match="unknown recipe 'fast'; recipes: morph, morph2, sac, paper"
+    ):
         TrainConfig(recipe="fast")
-    assert list(RECIPES) == ["morph", "sac", "paper"]
+    assert list(RECIPES) == ["morph", "morph2", "sac", "paper"]
     with pytest.raises(ValueError, match="unknown recipe"):
         get_recipe("")
 
