@@ -8,15 +8,16 @@ sets. A run that resumes, and the analysis that groups runs, read the values fro
 that name, so a recipe's values never change once runs exist: a better recipe gets a new name
 (and may become :data:`DEFAULT_RECIPE`).
 
-* ``morph`` (the default): the settings chosen by the time-to-result measurements
+* ``morph``: the settings first chosen by the time-to-result measurements
   (``baselines/g_time_to_result.yaml``, ``docs/learning.md``): hindsight relabelling of the reach
   task, four arms per training morphology, one gradient update per two arm-steps. More arms and
   fewer updates per arm-step buy more (and more varied) experience for the same update budget,
   which is what bounds a CPU run's wall clock; relabelling turns the failed early episodes into
   successes at other goals.
-* ``morph2``: ``morph`` with the actor's and critics' learning rates at 1e-3 (not 3e-4) and
-  ``gamma`` 0.98 (not 0.99). On ``env4`` it first reaches 90 % in about a third of ``morph``'s
-  steps; like every recipe measured, its success then dips for a while as the temperature falls
+* ``morph2`` (the default): ``morph`` with the actor's and critics' learning rates at 1e-3 (not
+  3e-4) and ``gamma`` 0.98 (not 0.99). On ``env4`` it first reaches 90 % in about a third of
+  ``morph``'s steps, and the default job ends higher on the arm it never trained on; like every
+  recipe measured, its success dips for a while after that first rise, as the temperature falls
   (``docs/learning.md``).
 * ``sac``: plain Soft Actor-Critic (Haarnoja et al. 2018: one update per arm-step, no
   relabelling), two arms per morphology. Every run written before recipes existed used it, so a
@@ -88,7 +89,7 @@ RECIPES: Mapping[str, Recipe] = MappingProxyType(
 )
 """Every recipe by name."""
 
-DEFAULT_RECIPE: str = "morph"
+DEFAULT_RECIPE: str = "morph2"
 """The recipe of a run that names none."""
 
 LEGACY_RECIPE: str = "sac"

@@ -20,10 +20,11 @@ def sac_of(config: TrainConfig) -> SACConfig:
     return apply_overrides(SACConfig(), config.overrides("sac"), "sac")
 
 
-def test_the_default_recipe_is_morphs() -> None:
-    assert TrainConfig().recipe == DEFAULT_RECIPE == "morph"
+def test_the_default_recipe_is_morph2() -> None:
+    assert TrainConfig().recipe == DEFAULT_RECIPE == "morph2"
     sac = sac_of(TrainConfig())
     assert (sac.her_future_k, sac.updates_per_step) == (4, 0.5)
+    assert (sac.actor_lr, sac.critic_lr, sac.gamma) == (1e-3, 1e-3, 0.98)
     layout = RunLayout.from_config(TrainConfig(envs=("1-1", "env1", "env4")))
     assert layout.num_envs == 3 * 4
 
@@ -58,7 +59,7 @@ def test_the_command_line_layers_recipe_then_user() -> None:
     config = config_from_args(parse(["--recipe", "sac", "--updates-per-step", "0.25"]))
     assert config.recipe == "sac" and sac_of(config).updates_per_step == 0.25
     config = config_from_args(parse(["--set", "sac.her_future_k=2"]))
-    assert config.recipe == "morph" and sac_of(config).her_future_k == 2
+    assert config.recipe == "morph2" and sac_of(config).her_future_k == 2
     with pytest.raises(SystemExit):
         parse(["--recipe", "fast"])
 
@@ -86,7 +87,7 @@ def test_a_config_from_before_recipes_reads_as_plain_sac() -> None:
     del data["recipe"]
     config = TrainConfig.from_json(data)
     assert config.recipe == LEGACY_RECIPE == "sac" and sac_of(config) == SACConfig()
-    assert TrainConfig.from_json(TrainConfig().to_json()).recipe == "morph"
+    assert TrainConfig.from_json(TrainConfig().to_json()).recipe == "morph2"
 
 
 def test_recipe_values_are_valid_sac_fields() -> None:
@@ -106,6 +107,7 @@ def test_a_tiny_run_trains_with_the_default_recipe(tmp_path: Path) -> None:
             "--total-steps", "400", "--run-dir", str(run)]  # fmt: skip
     assert train.main(argv) == 0
     config = json.loads((run / CONFIG_FILE).read_text())
-    assert config["recipe"] == "morph" and config["sac"]["her_future_k"] == 4
+    assert config["recipe"] == "morph2" and config["sac"]["her_future_k"] == 4
+    assert config["sac"]["gamma"] == 0.98
     state = load_checkpoint(run / CHECKPOINT_FILE)
     assert state["agent"]["num_updates"] == (400 - 64) // 2  # 0.5 updates per arm-step from 64
