@@ -73,13 +73,13 @@ sizes:
     stages:
       pretrain: {args: {total_steps: 150000}}
       finetune: {args: {total_steps: 60000}}
-  # The morph rows: the same CPU-sized experiment with the default recipe (morph/recipes.py), whose
-  # default job reaches the paper's 2+4 -> 3 figures in about 60k steps; 100k of pretraining and
-  # 40k of fine-tuning (about 25 and 10 min on one core of a 2-core CPU).
+  # The morph rows: the same CPU-sized experiment with the default recipe, morph2
+  # (morph/recipes.py), whose default job passes the paper's 2+4 -> 3 figures by 70-80k steps;
+  # 100k of pretraining and 40k of fine-tuning (about 27 and 10 min on one core of a 2-core CPU).
   cpu-morph:
     args:
       preset: default
-      recipe: morph
+      recipe: morph2
       eval_every: 10000
     grid:
       backbone: [gru]

@@ -34,11 +34,11 @@ sizes:
     grid: {backbone: [gnn, transformer], seed: [0]}
     stages: {scratch: {args: {total_steps: 60000}}}
   # The backbone comparison's first cell (graph vs sequence): every backbone on one recipe, the
-  # default one (morph/recipes.py), 3 seeds, 40k steps, the time-to-result protocol's evaluations
-  # (100 episodes every 2.5k steps). About 75 min per seed on one core of a 2-core CPU (gnn and
+  # default one, morph2 (morph/recipes.py), 3 seeds, 40k steps, the time-to-result protocol's
+  # evaluations (100 episodes every 2.5k steps). About 75 min per seed on one core of a 2-core CPU (gnn and
   # transformer about 30 min each).
   morph:
-    args: {recipe: morph, eval_every: 2500, eval_episodes: 100}
+    args: {recipe: morph2, eval_every: 2500, eval_episodes: 100}
     stages: {scratch: {args: {total_steps: 40000}}}
   smoke:
     args:
