@@ -123,6 +123,11 @@ def hold_counts(tips: np.ndarray, goals: np.ndarray, half_side: float) -> np.nda
     return steps[None, :] - last_out
 
 
+def _check_strategy(strategy: str) -> None:
+    if strategy not in HER_STRATEGIES:
+        raise ValueError(f"strategy must be one of {HER_STRATEGIES}; got {strategy!r}")
+
+
 def window_centres(tips: np.ndarray, span: int = HOLD_STEPS) -> np.ndarray:
     """Centre of the fingertip's bounding box over the ``span`` steps ending at each step.
 
@@ -165,8 +170,7 @@ def relabel_episode(
         strategy: how a relabelled goal is made from the future step: one of
             :data:`HER_STRATEGIES`.
     """
-    if strategy not in HER_STRATEGIES:
-        raise ValueError(f"strategy must be one of {HER_STRATEGIES}; got {strategy!r}")
+    _check_strategy(strategy)
     steps = len(record.actions)
     if k <= 0 or steps == 0:
         return None
@@ -235,8 +239,7 @@ class Hindsight:
     def __init__(
         self, k: int, rng: np.random.Generator, horizon: int = HORIZON, strategy: str = "future"
     ) -> None:
-        if strategy not in HER_STRATEGIES:
-            raise ValueError(f"strategy must be one of {HER_STRATEGIES}; got {strategy!r}")
+        _check_strategy(strategy)  # here too, so that a bad value fails before the first episode
         self.k = k
         self.rng = rng
         self.horizon = horizon

@@ -29,6 +29,7 @@ that name, so a recipe's values never change once runs exist: a better recipe ge
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -58,26 +59,22 @@ class Recipe:
         return tuple(f"{k}={v}" for k, v in self.sac.items())
 
 
+_MORPH = Recipe(
+    summary="hindsight relabelling (4 future goals), 4 arms per morphology, "
+    "0.5 updates per arm-step",
+    sac=MappingProxyType({"her_future_k": "4", "updates_per_step": "0.5"}),
+    arms_per_morphology=4,
+)
+
 RECIPES: Mapping[str, Recipe] = MappingProxyType(
     {
-        "morph": Recipe(
-            summary="hindsight relabelling (4 future goals), 4 arms per morphology, "
-            "0.5 updates per arm-step",
-            sac=MappingProxyType({"her_future_k": "4", "updates_per_step": "0.5"}),
-            arms_per_morphology=4,
-        ),
-        "morph2": Recipe(
+        "morph": _MORPH,
+        "morph2": dataclasses.replace(
+            _MORPH,
             summary="morph with actor and critic learning rates 1e-3 and gamma 0.98",
             sac=MappingProxyType(
-                {
-                    "her_future_k": "4",
-                    "updates_per_step": "0.5",
-                    "actor_lr": "0.001",
-                    "critic_lr": "0.001",
-                    "gamma": "0.98",
-                }
+                {**_MORPH.sac, "actor_lr": "0.001", "critic_lr": "0.001", "gamma": "0.98"}
             ),
-            arms_per_morphology=4,
         ),
         "sac": Recipe(summary="plain SAC: 1 update per arm-step, 2 arms per morphology"),
         "paper": Recipe(
