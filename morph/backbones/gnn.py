@@ -8,10 +8,17 @@ at once (:func:`chain_graph`). The rows of the batch are disjoint graphs: torch-
 Node features: ``[token, globals, (i / n, 1 / n)]`` with ``i`` the 1-based link index and ``n`` the
 link count (:func:`morph.backbones.layers.link_position_features`), so each node knows where it
 sits; the critic appends the node's action. A linear layer with ReLU embeds them, then
-``rounds`` rounds of :class:`ChainConv` with the *same* weights each round: a node receives one
-message from its parent and one from its child, from separate MLPs per direction, and a GRU cell
-updates its state from the pair. Information travels ``rounds`` links per forward pass; the goal is
-in every token, so each node sees it directly.
+``rounds`` rounds of one message-passing layer with the *same* weights each round (``conv``):
+
+* ``"gated"`` (the default preset): :class:`GatedChainConv`, a gated graph network with one
+  weight matrix per direction; a node's message is its parent's state through ``W_down`` plus
+  its child's through ``W_up``, and a GRU cell updates its state from it.
+* ``"smp"`` (preset ``smp``): :class:`ChainConv`, SMP-style; a node receives one message from
+  its parent and one from its child, from separate MLPs per direction over ``[source, target]``,
+  and a GRU cell updates its state from the pair. About twice the arithmetic per round.
+
+Information travels ``rounds`` links per forward pass; the goal is in every token, so each node
+sees it directly.
 
 Actor: an MLP head per node gives ``(mean, log_std)``, scattered back into ``[B, N]``. Critic,
 ``q_aggregate``: ``"mean"`` pools the node states per arm (``global_mean_pool``) and an MLP maps the
@@ -19,8 +26,8 @@ pooled state to Q; ``"sum"`` applies an MLP per node and sums the per-node value
 
 ``trunk`` is the embedding plus the shared message-passing layer (:class:`ChainEncoder`).
 
-That is ``graph="sparse"``, the default. ``graph="dense"`` computes the same function in the padded
-``[B, N, H]`` layout instead (:func:`dense_chain`, :class:`DenseChainConv`,
+That is ``graph="sparse"``, the default. ``graph="dense"`` (``conv="smp"`` only) computes the same
+function in the padded ``[B, N, H]`` layout instead (:func:`dense_chain`, :class:`DenseChainConv`,
 :class:`DenseChainEncoder`): messages through torch-geometric's ``DenseGraphConv`` over ``[B, N, N]``
 parent and child adjacencies, padded slots zeroed.
 """
@@ -60,6 +67,12 @@ class GNNConfig:
     """Hidden layers of the output MLPs (actor per node; critic on the pooled state or per node)."""
     q_aggregate: str = "mean"
     """``"mean"``: mean-pool node states, then an MLP to Q; ``"sum"``: per-node Q values, summed."""
+    conv: str = "smp"
+    """The message-passing layer (:data:`CONVS`). ``"smp"``: :class:`ChainConv`, SMP-style, a
+    one-hidden-layer MLP over ``[source, target]`` per direction and a GRU update (15 H^2
+    multiply-adds per link and round). ``"gated"``: :class:`GatedChainConv`, a gated graph
+    network (Li et al., 2016) with one weight matrix per direction: linear messages from the
+    parent and the child, summed, then a GRU update (8 H^2 per link and round)."""
     graph: str = "sparse"
     """How the chain is executed (:data:`GRAPH_MODES`): ``"sparse"`` builds the SMP-style flat
     graph of real links (:func:`chain_graph`) and runs :class:`ChainConv`; ``"dense"`` keeps the
@@ -88,9 +101,16 @@ class GNNConfig:
             raise ValueError(f"head_layers must be an int >= 0; got {self.head_layers!r}")
         if self.q_aggregate not in Q_AGGREGATES:
             raise ValueError(f"q_aggregate must be one of {Q_AGGREGATES}; got {self.q_aggregate!r}")
+        if self.conv not in CONVS:
+            raise ValueError(f"conv must be one of {CONVS}; got {self.conv!r}")
+        if self.conv == "gated" and self.graph != "sparse":
+            raise ValueError(f"conv='gated' runs on graph='sparse' only; got graph={self.graph!r}")
         if self.graph not in GRAPH_MODES:
             raise ValueError(f"graph must be one of {GRAPH_MODES}; got {self.graph!r}")
 
+
+CONVS: tuple[str, ...] = ("smp", "gated")
+"""Accepted values of :attr:`GNNConfig.conv`."""
 
 GRAPH_MODES: tuple[str, ...] = ("sparse", "dense")
 """Accepted values of :attr:`GNNConfig.graph`."""
@@ -163,19 +183,54 @@ class ChainConv(MessagePassing):
         return out.index_put((up,), F.pad(self.from_child(pair[up]), (hidden, 0)))
 
 
+class GatedChainConv(MessagePassing):
+    """One round of a gated graph network on a chain, direction-aware.
+
+    Each node's state is lifted once per direction (``[W_down h; W_up h]``, one ``[2H, H]``
+    product per node, before any gather); a node receives its parent's ``W_down`` half and its
+    child's ``W_up`` half, summed, and its new state is ``GRUCell(message, state)``.
+
+    Args:
+        hidden: node state size.
+    """
+
+    def __init__(self, hidden: int) -> None:
+        super().__init__(aggr="sum")
+        self.lift = nn.Linear(hidden, 2 * hidden, bias=False)
+        self.update_cell = nn.GRUCell(hidden, hidden)
+
+    def forward(
+        self, x: torch.Tensor, edge_index: torch.Tensor, edge_dir: torch.Tensor
+    ) -> torch.Tensor:
+        """New node states ``[M, H]`` from states ``x [M, H]``."""
+        lifted = self.lift(x)  # [M, 2H]: (down half, up half)
+        messages = self.propagate(edge_index, lifted=lifted, edge_dir=edge_dir)  # [M, H]
+        gates = F.linear(messages, self.update_cell.weight_ih, self.update_cell.bias_ih)  # [M, 3H]
+        x_rz, x_n = gates.split((2 * x.shape[-1], x.shape[-1]), dim=-1)
+        return gru_step(self.update_cell, x_rz, x_n, x)  # = self.update_cell(messages, x)
+
+    def message(self, lifted_j: torch.Tensor, edge_dir: torch.Tensor) -> torch.Tensor:
+        """Message from source ``j``: its ``W_down`` half on parent -> child edges, else its
+        ``W_up`` half; ``[E, H]``."""
+        down, up = lifted_j.chunk(2, dim=-1)  # [E, H] each
+        return torch.where((edge_dir == 0).unsqueeze(-1), down, up)
+
+
 class ChainEncoder(nn.Module):
-    """Embed node features, then ``rounds`` rounds of one shared :class:`ChainConv`.
+    """Embed node features, then ``rounds`` rounds of one shared :class:`ChainConv` (``conv="smp"``)
+    or :class:`GatedChainConv` (``conv="gated"``).
 
     Args:
         in_dim: node features.
         hidden: node state size.
         rounds: rounds of message passing.
+        conv: :data:`CONVS` entry.
     """
 
-    def __init__(self, in_dim: int, hidden: int, rounds: int) -> None:
+    def __init__(self, in_dim: int, hidden: int, rounds: int, conv: str = "smp") -> None:
         super().__init__()
         self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
-        self.conv = ChainConv(hidden)
+        self.conv = GatedChainConv(hidden) if conv == "gated" else ChainConv(hidden)
         self.rounds = rounds
 
     def forward(
@@ -286,7 +341,7 @@ def _dense_features(
 def _encoder(in_dim: int, config: GNNConfig) -> nn.Module:
     if config.graph == "dense":
         return DenseChainEncoder(in_dim, config.hidden, config.rounds)
-    return ChainEncoder(in_dim, config.hidden, config.rounds)
+    return ChainEncoder(in_dim, config.hidden, config.rounds, config.conv)
 
 
 class GNNActor(nn.Module):
@@ -387,7 +442,11 @@ class GNNBackbone:
     fixed_width: ClassVar[bool] = False
     compile_by_default: ClassVar[bool] = False
     presets: ClassVar[dict[str, GNNConfig]] = {
-        "default": GNNConfig(hidden=64, rounds=3, head_layers=1),
+        # A gated graph network of a width whose update costs about what the gru's does (the
+        # backbone comparison is at matched compute; docs/benchmarks.md has the times).
+        "default": GNNConfig(conv="gated", hidden=48, rounds=3, head_layers=1),
+        # SMP-style MLP messages at hidden 64: the default until the comparison at matched compute.
+        "smp": GNNConfig(conv="smp", hidden=64, rounds=3, head_layers=1),
         "tiny": GNNConfig(hidden=8, rounds=2, head_layers=1),
     }
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from morph.backbones.base import BackboneSpec, check_config, check_inputs, check_positive
@@ -135,7 +136,68 @@ class LinkEncoder(nn.Module):
                 )
             index = (mask.cumsum(dim=1) - 1).clamp(min=0)  # [B, N] 0-based real-link index
             h = self.proj(x) + self.index_embedding(index)  # [B, N, D]
-        return self.encoder(h, src_key_padding_mask=~mask)  # [B, N, D]
+        return encode(self.encoder, h, mask)  # [B, N, D]
+
+
+SMALL_N: int = 8
+"""Up to this many link slots, :func:`encode` computes attention by broadcasting in the links-first
+layout; above it, through ``scaled_dot_product_attention``."""
+
+
+def _attention(
+    q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, key_bias: torch.Tensor, dropout: float
+) -> torch.Tensor:
+    """Scaled dot-product attention in the links-first layout, for few links.
+
+    Args:
+        q, k, v: ``[N, B, heads, d]``.
+        key_bias: ``[1, N, B, 1]``, 0 for real keys and ``-inf`` for padded ones.
+        dropout: dropout on the attention weights (0 outside training).
+
+    Returns:
+        ``[N, B, heads, d]``. With ``N`` small, reductions over the key axis (axis 1 of the
+        ``[N_query, N_key, B, heads]`` scores) run vectorised over the batch, where a softmax over
+        a last axis of a few elements, or thousands of tiny batched products, would not.
+    """
+    scores = (q.unsqueeze(1) * k.unsqueeze(0)).sum(-1) * q.shape[-1] ** -0.5  # [Nq, Nk, B, h]
+    weights = F.dropout((scores + key_bias).softmax(1), dropout)  # [Nq, Nk, B, h]
+    return (weights.unsqueeze(-1) * v.unsqueeze(0)).sum(1)  # [Nq, B, h, d]
+
+
+def _layer(
+    layer: nn.TransformerEncoderLayer, x: torch.Tensor, key_bias: torch.Tensor
+) -> torch.Tensor:
+    """One pre-norm ``nn.TransformerEncoderLayer`` (ReLU) on ``x [N, B, D]``, with its weights."""
+    attn = layer.self_attn
+    n, b, d = x.shape
+    qkv = F.linear(layer.norm1(x), attn.in_proj_weight, attn.in_proj_bias)  # [N, B, 3D]
+    q, k, v = qkv.view(n, b, 3, attn.num_heads, d // attn.num_heads).unbind(2)  # [N, B, h, d/h]
+    drop = attn.dropout if layer.training else 0.0
+    mixed = _attention(q, k, v, key_bias, drop).reshape(n, b, d)  # [N, B, D]
+    x = x + layer.dropout1(attn.out_proj(mixed))
+    return x + layer.dropout2(layer.linear2(layer.dropout(F.relu(layer.linear1(layer.norm2(x))))))
+
+
+def encode(encoder: nn.TransformerEncoder, h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``encoder(h, src_key_padding_mask=~mask)`` for pre-norm ReLU layers, faster for few links.
+
+    Args:
+        encoder: pre-norm (``norm_first``) layers with ReLU, and a final norm.
+        h: ``[B, N, D]`` link embeddings.
+        mask: ``[B, N]`` bool, True = real link (at least one per row).
+
+    Returns:
+        ``[B, N, D]``: the same function as the module's own forward (``tests/backbones/
+        test_transformer.py``), through :func:`_attention` when ``N <= SMALL_N``.
+    """
+    if h.shape[1] > SMALL_N:
+        return encoder(h, src_key_padding_mask=~mask)
+    key_bias = torch.zeros(mask.shape, dtype=h.dtype, device=h.device)
+    key_bias = key_bias.masked_fill(~mask, float("-inf")).t()[None, :, :, None]  # [1, N, B, 1]
+    x = h.transpose(0, 1)  # [N, B, D]
+    for layer in encoder.layers:
+        x = _layer(layer, x, key_bias)
+    return encoder.norm(x).transpose(0, 1)  # [B, N, D]
 
 
 class TransformerActor(nn.Module):
@@ -219,7 +281,10 @@ class TransformerBackbone:
     fixed_width: ClassVar[bool] = False
     compile_by_default: ClassVar[bool] = False
     presets: ClassVar[dict[str, TransformerConfig]] = {
-        "default": TransformerConfig(d_model=64, layers=2, heads=4, ff=128),
+        # One layer: an update that costs about what the gru's does (docs/benchmarks.md).
+        "default": TransformerConfig(d_model=64, layers=1, heads=4, ff=128),
+        # Two layers: the default until the comparison at matched compute.
+        "two-layer": TransformerConfig(d_model=64, layers=2, heads=4, ff=128),
         "tiny": TransformerConfig(d_model=8, layers=1, heads=2, ff=16),
     }
 

@@ -10,6 +10,16 @@ padded layout, with link counts uniform in ``1..n_max``, ``--warmup`` times unti
 ``--repeats`` times timed; likewise ``act`` on ``--num-envs`` observations. Prints one line per
 measurement: the median and the interquartile range of the timed calls. Nothing here runs at
 import time.
+
+``--compare CASE ...`` times several agents in one process instead, on the same batch, in
+``--rounds`` interleaved rounds of ``--repeats`` updates each (so that a load change on a shared
+machine hits every case alike), and prints each case's median and its ratio to the first case::
+
+    python -m morph.bench update --n-max 3 --threads 1 --compare gru gnn gnn:smp \
+        transformer,layers=1 gru,compile
+
+A CASE is ``backbone[:preset]`` followed by comma-separated ``FIELD=VALUE`` overrides of the
+preset, and ``compile`` for a compiled update.
 """
 
 from __future__ import annotations
@@ -18,6 +28,7 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -132,6 +143,91 @@ def measure(args: argparse.Namespace) -> list[str]:
     return lines
 
 
+@dataclass(frozen=True)
+class Case:
+    """One agent of ``--compare``: a backbone preset, its overrides, compiled or not."""
+
+    backbone: str
+    preset: str
+    overrides: tuple[str, ...]
+    compile: bool
+
+    @property
+    def label(self) -> str:
+        """``backbone:preset`` then the overrides and ``compile``, as written on the command line."""
+        extras = [*self.overrides, *(["compile"] if self.compile else [])]
+        return ",".join([f"{self.backbone}:{self.preset}", *extras])
+
+
+def parse_case(text: str) -> Case:
+    """A :class:`Case` from ``backbone[:preset][,FIELD=VALUE...][,compile]``.
+
+    Raises:
+        ValueError: for an unknown backbone or preset, a token that is neither ``FIELD=VALUE``
+            nor ``compile``, or an override the preset refuses.
+    """
+    head, *tokens = text.split(",")
+    backbone, _, preset = head.partition(":")
+    preset = preset or "default"
+    presets = get_backbone(backbone).presets
+    if preset not in presets:
+        raise ValueError(
+            f"case {text!r}: backbone {backbone!r} has no preset {preset!r}; presets: "
+            f"{', '.join(presets)}"
+        )
+    bad = [t for t in tokens if t != "compile" and "=" not in t]
+    if bad:
+        raise ValueError(
+            f"case {text!r}: expected FIELD=VALUE or 'compile' after the backbone; got {bad[0]!r}"
+        )
+    overrides = tuple(t for t in tokens if t != "compile")
+    apply_overrides(presets[preset], list(overrides), "backbone")
+    return Case(backbone, preset, overrides, "compile" in tokens)
+
+
+def compare(args: argparse.Namespace) -> list[str]:
+    """Time the ``--compare`` cases' updates in interleaved rounds; returns (and prints) the lines."""
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=args.n_max)
+    batch = synthetic_batch(args.batch_size, args.n_max, device=device, min_links=args.min_links)
+    agents = []
+    for case in args.compare:
+        backbone_config = apply_overrides(
+            get_backbone(case.backbone).presets[case.preset], list(case.overrides), "backbone"
+        )
+        config = SACConfig(batch_size=args.batch_size, alpha_mode=args.alpha_mode,
+                           compile=case.compile)  # fmt: skip
+        agent = SACAgent(
+            case.backbone, spec, backbone_config, config, num_groups=args.n_max, device=device,
+            seed=0,
+        )  # fmt: skip
+        time_calls(lambda a=agent: a.update(batch), warmup=args.warmup, repeats=0, device=device)
+        agents.append(agent)
+    times: list[list[float]] = [[] for _ in agents]
+    for _ in range(args.rounds):
+        for agent, acc in zip(agents, times, strict=True):
+            acc += time_calls(
+                lambda a=agent: a.update(batch), warmup=0, repeats=args.repeats, device=device
+            )
+    lines = [
+        f"update times on {device} ({torch.get_num_threads()} threads), batch {args.batch_size}, "
+        f"n_max {args.n_max}, links {args.min_links}-{args.n_max}, {args.rounds} interleaved "
+        f"rounds of {args.repeats}"
+    ]
+    first = statistics.median(times[0])
+    for case, agent, acc in zip(args.compare, agents, times, strict=True):
+        counts = agent.parameter_counts()
+        lines.append(
+            _summary(case.label, acc) + f", x{statistics.median(acc) / first:.2f} the first; "
+            f"actor {counts['actor']} / critic {counts['critic']} parameters"
+        )
+    for line in lines:
+        print(line)
+    return lines
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
     p = argparse.ArgumentParser(
@@ -174,6 +270,17 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="torch.compile the update (SACConfig.compile; the warm-up calls compile it)",
     )
+    p.add_argument(
+        "--compare",
+        nargs="+",
+        metavar="CASE",
+        default=None,
+        help="time these agents' updates in interleaved rounds instead of --backbone's: "
+        "backbone[:preset][,FIELD=VALUE...][,compile], e.g. gnn:smp or transformer,layers=1",
+    )
+    p.add_argument(
+        "--rounds", type=int, default=3, help="interleaved rounds of --repeats updates (--compare)"
+    )
     return p
 
 
@@ -190,7 +297,12 @@ def _check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         apply_overrides(presets[args.preset], args.overrides, "backbone")
     except ValueError as err:
         p.error(str(err))
-    for name in ("batch_size", "n_max", "num_envs", "repeats"):
+    if args.compare is not None:
+        try:
+            args.compare = [parse_case(text) for text in args.compare]
+        except ValueError as err:
+            p.error(str(err))
+    for name in ("batch_size", "n_max", "num_envs", "repeats", "rounds"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1; got {getattr(args, name)}")
     if args.warmup < 0:
@@ -210,7 +322,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = build_parser()
     args = p.parse_args(argv)
     _check_args(p, args)
-    measure(args)
+    if args.compare is not None:
+        compare(args)
+    else:
+        measure(args)
     return 0
 
 

@@ -35,6 +35,8 @@ ATOL = 1e-10  # float64: only summation-order differences are allowed
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gru-bidirectional": ("gru", {"bidirectional": True}),
     "gnn-sum": ("gnn", {"q_aggregate": "sum"}),
+    "gnn-gated": ("gnn", {"conv": "gated"}),
+    "gnn-gated-sum": ("gnn", {"conv": "gated", "q_aggregate": "sum"}),
     "gnn-dense": ("gnn", {"graph": "dense"}),
     "gnn-dense-sum": ("gnn", {"graph": "dense", "q_aggregate": "sum"}),
     "transformer-sum": ("transformer", {"q_aggregate": "sum"}),

@@ -12,6 +12,7 @@ from morph.backbones.gnn import (
     GRAPH_MODES,
     ChainConv,
     DenseChainConv,
+    GatedChainConv,
     GNNBackbone,
     GNNConfig,
     _node_features,
@@ -44,7 +45,7 @@ def test_chain_graph_of_single_links_has_no_edges() -> None:
     assert edge_index.shape == (2, 0) and edge_dir.shape == (0,)
 
 
-SPARSE = dataclasses.replace(GNNBackbone.presets["default"], graph="sparse")
+SPARSE = GNNBackbone.presets["smp"]
 
 
 def test_layer_is_a_message_passing_module_shared_across_rounds() -> None:
@@ -52,14 +53,16 @@ def test_layer_is_a_message_passing_module_shared_across_rounds() -> None:
     assert isinstance(actor.trunk.conv, ChainConv)
     assert isinstance(actor.trunk.conv, MessagePassing)
     assert sum(isinstance(m, ChainConv) for m in actor.modules()) == 1
-    assert actor.trunk.rounds == GNNBackbone.presets["default"].rounds
+    assert actor.trunk.rounds == SPARSE.rounds
 
 
-@pytest.mark.parametrize("graph", GRAPH_MODES)
+@pytest.mark.parametrize(
+    ("conv", "graph"), [("smp", g) for g in GRAPH_MODES] + [("gated", "sparse")]
+)
 @pytest.mark.parametrize("rounds", [1, 2, 3])
-def test_information_travels_one_link_per_round(rounds: int, graph: str) -> None:
+def test_information_travels_one_link_per_round(rounds: int, conv: str, graph: str) -> None:
     """The base link's action depends on tokens up to ``rounds`` links away, and no further."""
-    config = dataclasses.replace(GNNBackbone.presets["tiny"], rounds=rounds, graph=graph)
+    config = dataclasses.replace(GNNBackbone.presets["tiny"], rounds=rounds, conv=conv, graph=graph)
     torch.manual_seed(0)
     actor = GNNBackbone.build_actor(make_spec(6), config).double()
     batch = make_batch([6], 6, seed=1)
@@ -128,6 +131,8 @@ def test_q_aggregate(q_aggregate: str) -> None:
         ({"rounds": 0}, "rounds must be a positive int"),
         ({"head_layers": -1}, "head_layers must be an int >= 0"),
         ({"q_aggregate": "max"}, "q_aggregate must be one of"),
+        ({"conv": "gat"}, r"conv must be one of \('smp', 'gated'\)"),
+        ({"conv": "gated", "graph": "dense"}, "conv='gated' runs on graph='sparse' only"),
     ],
 )
 def test_config_is_validated(overrides: dict[str, object], message: str) -> None:
@@ -149,7 +154,7 @@ def test_dense_adjacency_is_the_chain_graph() -> None:
 
 
 def test_the_dense_layer_is_torch_geometric_and_shared_across_rounds() -> None:
-    dense = dataclasses.replace(GNNBackbone.presets["default"], graph="dense")
+    dense = dataclasses.replace(GNNBackbone.presets["smp"], graph="dense")
     actor = GNNBackbone.build_actor(make_spec(4), dense)
     assert isinstance(actor.trunk.conv, DenseChainConv)
     assert sum(isinstance(m, DenseGraphConv) for m in actor.modules()) == 2  # one per direction
@@ -195,3 +200,32 @@ def test_dense_and_sparse_compute_the_same_function(q_aggregate: str) -> None:
         for a, b in zip(out_s if isinstance(out_s, tuple) else (out_s,),
                         out_d if isinstance(out_d, tuple) else (out_d,), strict=True):  # fmt: skip
             torch.testing.assert_close(b, a, rtol=1e-10, atol=1e-10)
+
+
+def test_the_default_layer_is_a_gated_graph_network() -> None:
+    actor = GNNBackbone.build_actor(make_spec(4), GNNBackbone.presets["default"])
+    assert isinstance(actor.trunk.conv, GatedChainConv)
+    assert isinstance(actor.trunk.conv, MessagePassing)
+    assert sum(isinstance(m, GatedChainConv) for m in actor.modules()) == 1
+
+
+def test_gated_round_is_parent_and_child_messages_then_a_gru_cell() -> None:
+    """Against a per-node loop: message = W_down h_parent + W_up h_child, state = GRUCell."""
+    torch.manual_seed(7)
+    hidden = 4
+    conv = GatedChainConv(hidden).double()
+    mask = torch.tensor([[True, True, True, False], [True, False, False, False],
+                         [True, False, True, True]])  # fmt: skip
+    row, col, edge_index, edge_dir = chain_graph(mask)
+    x = torch.randn(row.numel(), hidden, dtype=torch.float64)  # [M, H]
+    got = conv(x, edge_index, edge_dir)
+    w_down, w_up = conv.lift.weight.split(hidden)  # [H, H] each
+    for k in range(row.numel()):
+        message = torch.zeros(hidden, dtype=torch.float64)
+        same_arm = [j for j in range(row.numel()) if row[j] == row[k]]
+        if k - 1 in same_arm:  # its parent
+            message += w_down @ x[k - 1]
+        if k + 1 in same_arm:  # its child
+            message += w_up @ x[k + 1]
+        expected = conv.update_cell(message[None], x[k][None])[0]
+        torch.testing.assert_close(got[k], expected)

@@ -9,7 +9,7 @@ import pytest
 import torch
 from torch import nn
 
-from morph.backbones.transformer import TransformerBackbone, TransformerConfig
+from morph.backbones.transformer import SMALL_N, TransformerBackbone, TransformerConfig, encode
 from morph.morphology import MAX_LINKS
 
 from .batches import make_batch, make_spec
@@ -21,11 +21,12 @@ def _actor(**overrides: Any) -> nn.Module:
     return TransformerBackbone.build_actor(make_spec(4), config).double()
 
 
-def test_encoder_is_a_torch_transformer_encoder() -> None:
-    actor = TransformerBackbone.build_actor(make_spec(4), TransformerBackbone.presets["default"])
+@pytest.mark.parametrize(("preset", "layers"), [("default", 1), ("two-layer", 2)])
+def test_encoder_is_a_torch_transformer_encoder(preset: str, layers: int) -> None:
+    actor = TransformerBackbone.build_actor(make_spec(4), TransformerBackbone.presets[preset])
     encoder = actor.trunk.encoder
     assert isinstance(encoder, nn.TransformerEncoder)
-    assert len(encoder.layers) == 2 and not encoder.use_nested_tensor
+    assert len(encoder.layers) == layers and not encoder.use_nested_tensor
     layer = encoder.layers[0]
     assert layer.self_attn.batch_first and layer.self_attn.num_heads == 4
     assert layer.linear1.out_features == 128 and layer.self_attn.embed_dim == 64
@@ -116,3 +117,23 @@ def test_inference_mode_float32_matches_training_mode(role: str) -> None:
             torch.testing.assert_close(o_e[batch.mask], o_t[batch.mask], rtol=1e-5, atol=1e-5)
     else:
         torch.testing.assert_close(evaluated, train, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("n", [1, 3, SMALL_N, SMALL_N + 1])
+def test_encode_is_the_torch_encoder_forward(n: int) -> None:
+    """:func:`encode` (links-first attention up to SMALL_N links) equals the module's forward, in
+    values and in gradients, whatever the padding."""
+    config = dataclasses.replace(TransformerBackbone.presets["tiny"], layers=2, heads=2)
+    torch.manual_seed(1)
+    encoder = TransformerBackbone.build_actor(make_spec(n), config).trunk.encoder.double()
+    h = torch.randn(6, n, config.d_model, dtype=torch.float64, requires_grad=True)
+    mask = torch.rand(6, n, generator=torch.Generator().manual_seed(2)) < 0.6
+    mask[:, 0] = True
+    ours = encode(encoder, h, mask)
+    theirs = encoder(h, src_key_padding_mask=~mask)
+    torch.testing.assert_close(ours, theirs)
+    weights = torch.randn_like(ours)
+    grad_ours = torch.autograd.grad((ours * weights).sum(), (h, *encoder.parameters()))
+    grad_theirs = torch.autograd.grad((theirs * weights).sum(), (h, *encoder.parameters()))
+    for a, b in zip(grad_ours, grad_theirs, strict=True):
+        torch.testing.assert_close(a, b)

@@ -77,3 +77,39 @@ def test_compile_times_the_compiled_update(
             "--num-envs", "2", "--compile"]  # fmt: skip
     assert main(argv) == 0 and seen == [True]
     assert "mlp/tiny compiled on cpu" in capsys.readouterr().out
+
+
+def test_compare_times_every_case_against_the_first(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--n-max", "3", "--batch-size", "8", "--warmup", "0", "--repeats", "1",
+            "--rounds", "2", "--compare", "gru:tiny", "gnn:tiny,conv=gated,hidden=4"]  # fmt: skip
+    assert main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3 and "2 interleaved rounds of 1" in lines[0]
+    assert lines[1].startswith("gru:tiny: median") and "x1.00 the first" in lines[1]
+    assert lines[2].startswith("gnn:tiny,conv=gated,hidden=4: median") and "n=2" in lines[2]
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("lstm", "unknown backbone 'lstm'"),
+        ("gnn:huge", "has no preset 'huge'"),
+        ("gnn,fast", "expected FIELD=VALUE or 'compile'"),
+        ("gnn,no_such_field=1", "no_such_field"),
+    ],
+)
+def test_compare_refuses_a_bad_case(
+    case: str, message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit):
+        main(["--compare", case])
+    assert message in capsys.readouterr().err
+
+
+def test_parse_case_reads_preset_overrides_and_compile() -> None:
+    case = update_bench.parse_case("transformer:tiny,layers=2,compile")
+    assert (case.backbone, case.preset, case.overrides, case.compile) == (
+        "transformer", "tiny", ("layers=2",), True,
+    )  # fmt: skip
+    assert case.label == "transformer:tiny,layers=2,compile"
+    assert update_bench.parse_case("gru").label == "gru:default"
