@@ -33,10 +33,11 @@ sizes:
   quick-graph-attention:
     grid: {backbone: [gnn, transformer], seed: [0]}
     stages: {scratch: {args: {total_steps: 60000}}}
-  # The backbone comparison's first cell (graph vs sequence): every backbone on one recipe, the
-  # default one, morph2 (morph/recipes.py), 3 seeds, 40k steps, the time-to-result protocol's
-  # evaluations (100 episodes every 2.5k steps). About 75 min per seed on one core of a 2-core CPU (gnn and
-  # transformer about 30 min each).
+  # The backbone comparison's first cell (graph vs sequence): every backbone at its default
+  # preset (the gnn's gated graph network and the one-layer transformer, whose updates cost about
+  # what the gru's does) on one recipe, the default one, morph2 (morph/recipes.py), 3 seeds, 40k
+  # steps, the time-to-result protocol's evaluations (100 episodes every 2.5k steps). Run with
+  # --workers 2 on a 2-core CPU (one training per core).
   morph:
     args: {recipe: morph2, eval_every: 2500, eval_episodes: 100}
     stages: {scratch: {args: {total_steps: 40000}}}

@@ -17,7 +17,10 @@ Actor: a linear head per link gives ``(mean, log_std)``. Critic, ``q_aggregate``
 mean-pools the real links' outputs and an MLP maps the pooled vector to Q; ``"sum"`` applies the MLP
 per link and sums over real links.
 
-``trunk`` is the projection, the position encoding and the encoder (:class:`LinkEncoder`).
+``trunk`` is the projection, the position encoding and the encoder (:class:`LinkEncoder`). The
+encoder's parameters are an ``nn.TransformerEncoder``'s; for up to :data:`SMALL_N` link slots its
+forward runs through :func:`encode`, the same function with attention computed in the links-first
+layout, where PyTorch's fused attention kernel spends most of its time on per-row overhead.
 """
 
 from __future__ import annotations
@@ -279,7 +282,7 @@ class TransformerBackbone:
     name: ClassVar[str] = "transformer"
     Config: ClassVar[type] = TransformerConfig
     fixed_width: ClassVar[bool] = False
-    compile_by_default: ClassVar[bool] = False
+    compile_by_default: ClassVar[bool] = True
     presets: ClassVar[dict[str, TransformerConfig]] = {
         # One layer: an update that costs about what the gru's does (docs/benchmarks.md).
         "default": TransformerConfig(d_model=64, layers=1, heads=4, ff=128),
