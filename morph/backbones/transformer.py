@@ -48,6 +48,9 @@ from morph.morphology import MAX_LINKS
 POSITIONS: tuple[str, ...] = ("fraction", "learned")
 """Accepted values of ``TransformerConfig.position``."""
 
+ATTENTIONS: tuple[str, ...] = ("auto", "torch")
+"""Accepted values of ``TransformerConfig.attention``."""
+
 
 @dataclass(frozen=True)
 class TransformerConfig:
@@ -65,6 +68,11 @@ class TransformerConfig:
     """Dropout inside the encoder (0 for RL: train and eval mode then give the same outputs)."""
     position: str = "fraction"
     """Link-position encoding: ``"fraction"`` (any link count) or ``"learned"`` (<= MAX_LINKS)."""
+    attention: str = "auto"
+    """How the encoder runs: ``"auto"`` through :func:`encode` (links-first attention up to
+    :data:`SMALL_N` link slots, ``nn.TransformerEncoder``'s own forward above), ``"torch"``
+    always through ``nn.TransformerEncoder``'s forward (PyTorch's fused attention). The same
+    function and parameters either way."""
     head_layers: int = 1
     """Hidden layers (width ``d_model``) of the critic's Q MLP."""
     q_aggregate: str = "mean"
@@ -84,6 +92,8 @@ class TransformerConfig:
             raise ValueError(f"heads={self.heads} must divide d_model={self.d_model}")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"dropout must be in [0, 1); got {self.dropout!r}")
+        if self.attention not in ATTENTIONS:
+            raise ValueError(f"attention must be one of {ATTENTIONS}; got {self.attention!r}")
         if self.position not in POSITIONS:
             raise ValueError(f"position must be one of {POSITIONS}; got {self.position!r}")
         if isinstance(self.head_layers, bool) or not isinstance(self.head_layers, int):
@@ -111,6 +121,7 @@ class LinkEncoder(nn.Module):
     def __init__(self, in_dim: int, config: TransformerConfig) -> None:
         super().__init__()
         self.position = config.position
+        self.attention = config.attention
         fraction = config.position == "fraction"
         self.proj = nn.Linear(in_dim + (POSITION_DIM if fraction else 0), config.d_model)
         self.index_embedding = None if fraction else nn.Embedding(MAX_LINKS, config.d_model)
@@ -139,6 +150,8 @@ class LinkEncoder(nn.Module):
                 )
             index = (mask.cumsum(dim=1) - 1).clamp(min=0)  # [B, N] 0-based real-link index
             h = self.proj(x) + self.index_embedding(index)  # [B, N, D]
+        if self.attention == "torch":
+            return self.encoder(h, src_key_padding_mask=~mask)  # [B, N, D]
         return encode(self.encoder, h, mask)  # [B, N, D]
 
 

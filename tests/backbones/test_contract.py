@@ -41,6 +41,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gnn-dense-sum": ("gnn", {"graph": "dense", "q_aggregate": "sum"}),
     "transformer-sum": ("transformer", {"q_aggregate": "sum"}),
     "transformer-learned": ("transformer", {"position": "learned"}),
+    "transformer-torch-attention": ("transformer", {"attention": "torch"}),
     "mlp-plain-critic": ("mlp", {"critic_layer_norm": False}),
     "gru-plain-critic": ("gru", {"critic_layer_norm": False}),
     "gnn-plain-critic": ("gnn", {"critic_layer_norm": False}),

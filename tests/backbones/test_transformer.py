@@ -86,6 +86,7 @@ def test_q_aggregate(q_aggregate: str) -> None:
         ({"layers": 0}, "layers must be a positive int"),
         ({"dropout": 1.0}, "dropout must be in"),
         ({"position": "rotary"}, "position must be one of"),
+        ({"attention": "flash"}, "attention must be one of"),
         ({"q_aggregate": "max"}, "q_aggregate must be one of"),
         ({"head_layers": -1}, "head_layers must be an int >= 0"),
     ],
@@ -137,3 +138,11 @@ def test_encode_is_the_torch_encoder_forward(n: int) -> None:
     grad_theirs = torch.autograd.grad((theirs * weights).sum(), (h, *encoder.parameters()))
     for a, b in zip(grad_ours, grad_theirs, strict=True):
         torch.testing.assert_close(a, b)
+
+
+def test_torch_attention_is_the_same_function() -> None:
+    batch = make_batch([4, 2, 1], 4, seed=3)
+    ours = _actor(layers=2)(batch.tokens, batch.mask, batch.globals_)
+    theirs = _actor(layers=2, attention="torch")(batch.tokens, batch.mask, batch.globals_)
+    for a, b in zip(ours, theirs, strict=True):
+        torch.testing.assert_close(a[batch.mask], b[batch.mask])
