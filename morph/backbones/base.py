@@ -29,8 +29,9 @@ no state onto the module, calls no ``.item()``, and branches in Python only on s
 tensor values. (The ``gnn`` builds its graph with ``mask.nonzero()``, a data-dependent shape; it is
 vmap-able over *parameters* with an unbatched mask, which is what a twin-critic ensemble needs.)
 All four registered backbones pass that ensemble check (``tests/backbones/test_contract.py``); the
-``transformer``'s fused attention has no vmap batching rule in PyTorch 2.13 and runs through the
-slower per-sample fallback there.
+``transformer``'s own attention (up to ``SMALL_N`` link slots) is plain tensor arithmetic, while
+PyTorch's fused attention (more slots, or ``attention="torch"``) has no vmap batching rule in
+PyTorch 2.13 and runs through the slower per-sample fallback there.
 """
 
 from __future__ import annotations
