@@ -73,6 +73,10 @@ class GNNConfig:
     multiply-adds per link and round). ``"gated"``: :class:`GatedChainConv`, a gated graph
     network (Li et al., 2016) with one weight matrix per direction: linear messages from the
     parent and the child, summed, then a GRU update (8 H^2 per link and round)."""
+    shared_rounds: bool = True
+    """One message-passing layer for every round (SMP's weight sharing: rounds cost time, not
+    parameters), or, with ``False``, a layer of its own per round (``rounds`` times the layer's
+    parameters at the same arithmetic; a way to match another backbone's parameter count)."""
     graph: str = "sparse"
     """How the chain is executed (:data:`GRAPH_MODES`): ``"sparse"`` builds the SMP-style flat
     graph of real links (:func:`chain_graph`) and runs :class:`ChainConv`; ``"dense"`` keeps the
@@ -101,6 +105,8 @@ class GNNConfig:
             raise ValueError(f"head_layers must be an int >= 0; got {self.head_layers!r}")
         if self.q_aggregate not in Q_AGGREGATES:
             raise ValueError(f"q_aggregate must be one of {Q_AGGREGATES}; got {self.q_aggregate!r}")
+        if not isinstance(self.shared_rounds, bool):
+            raise ValueError(f"shared_rounds must be a bool; got {self.shared_rounds!r}")
         if self.conv not in CONVS:
             raise ValueError(f"conv must be one of {CONVS}; got {self.conv!r}")
         if self.conv == "gated" and self.graph != "sparse":
@@ -216,7 +222,22 @@ class GatedChainConv(MessagePassing):
         return torch.where((edge_dir == 0).unsqueeze(-1), down, up)
 
 
-class ChainEncoder(nn.Module):
+class _Rounds(nn.Module):
+    """What both encoders share: their layer per round, one shared ``conv`` or the ``convs``."""
+
+    conv: nn.Module | None
+    convs: nn.ModuleList | None
+    rounds: int
+
+    def round_layers(self) -> list[nn.Module]:
+        """The layer of each round: the shared ``conv`` ``rounds`` times, or the ``convs``."""
+        if self.convs is not None:
+            return list(self.convs)
+        assert self.conv is not None
+        return [self.conv] * self.rounds
+
+
+class ChainEncoder(_Rounds):
     """Embed node features, then ``rounds`` rounds of one shared :class:`ChainConv` (``conv="smp"``)
     or :class:`GatedChainConv` (``conv="gated"``).
 
@@ -227,10 +248,14 @@ class ChainEncoder(nn.Module):
         conv: :data:`CONVS` entry.
     """
 
-    def __init__(self, in_dim: int, hidden: int, rounds: int, conv: str = "smp") -> None:
+    def __init__(
+        self, in_dim: int, hidden: int, rounds: int, conv: str = "smp", shared: bool = True
+    ) -> None:
         super().__init__()
         self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
-        self.conv = GatedChainConv(hidden) if conv == "gated" else ChainConv(hidden)
+        layer = GatedChainConv if conv == "gated" else ChainConv
+        self.conv = layer(hidden) if shared else None
+        self.convs = None if shared else nn.ModuleList(layer(hidden) for _ in range(rounds))
         self.rounds = rounds
 
     def forward(
@@ -238,8 +263,8 @@ class ChainEncoder(nn.Module):
     ) -> torch.Tensor:
         """Node states ``[M, H]`` from node features ``x [M, in_dim]``."""
         h = self.embed(x)  # [M, H]
-        for _ in range(self.rounds):
-            h = self.conv(h, edge_index, edge_dir)  # [M, H]
+        for conv in self.round_layers():
+            h = conv(h, edge_index, edge_dir)  # [M, H]
         return h
 
 
@@ -311,21 +336,24 @@ class DenseChainConv(nn.Module):
         return mask_links(gru_step(self.update_cell, x_rz, x_n, h), mask)  # [B, N, H]
 
 
-class DenseChainEncoder(nn.Module):
+class DenseChainEncoder(_Rounds):
     """Embed node features, then ``rounds`` rounds of one shared :class:`DenseChainConv`."""
 
-    def __init__(self, in_dim: int, hidden: int, rounds: int) -> None:
+    def __init__(self, in_dim: int, hidden: int, rounds: int, shared: bool = True) -> None:
         super().__init__()
         self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
-        self.conv = DenseChainConv(hidden)
+        self.conv = DenseChainConv(hidden) if shared else None
+        self.convs = (
+            None if shared else nn.ModuleList(DenseChainConv(hidden) for _ in range(rounds))
+        )
         self.rounds = rounds
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Node states ``[B, N, H]`` (0 at padded slots) from features ``x [B, N, in_dim]``."""
         down, up = dense_chain(mask)
         h = mask_links(self.embed(x), mask)  # [B, N, H]
-        for _ in range(self.rounds):
-            h = self.conv(h, down.to(h.dtype), up.to(h.dtype), mask)
+        for conv in self.round_layers():
+            h = conv(h, down.to(h.dtype), up.to(h.dtype), mask)
         return h
 
 
@@ -340,8 +368,8 @@ def _dense_features(
 
 def _encoder(in_dim: int, config: GNNConfig) -> nn.Module:
     if config.graph == "dense":
-        return DenseChainEncoder(in_dim, config.hidden, config.rounds)
-    return ChainEncoder(in_dim, config.hidden, config.rounds, config.conv)
+        return DenseChainEncoder(in_dim, config.hidden, config.rounds, config.shared_rounds)
+    return ChainEncoder(in_dim, config.hidden, config.rounds, config.conv, config.shared_rounds)
 
 
 class GNNActor(nn.Module):

@@ -213,7 +213,9 @@ def encode(encoder: nn.TransformerEncoder, h: torch.Tensor, mask: torch.Tensor) 
     x = h.transpose(0, 1)  # [N, B, D]
     for layer in encoder.layers:
         x = _layer(layer, x, key_bias)
-    return encoder.norm(x).transpose(0, 1)  # [B, N, D]
+    if encoder.norm is not None:
+        x = encoder.norm(x)
+    return x.transpose(0, 1)  # [B, N, D]
 
 
 class TransformerActor(nn.Module):

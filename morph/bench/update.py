@@ -29,6 +29,7 @@ import statistics
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import torch
@@ -203,13 +204,13 @@ def compare(args: argparse.Namespace) -> list[str]:
             case.backbone, spec, backbone_config, config, num_groups=args.n_max, device=device,
             seed=0,
         )  # fmt: skip
-        time_calls(lambda a=agent: a.update(batch), warmup=args.warmup, repeats=0, device=device)
+        time_calls(partial(agent.update, batch), warmup=args.warmup, repeats=0, device=device)
         agents.append(agent)
     times: list[list[float]] = [[] for _ in agents]
     for _ in range(args.rounds):
         for agent, acc in zip(agents, times, strict=True):
             acc += time_calls(
-                lambda a=agent: a.update(batch), warmup=0, repeats=args.repeats, device=device
+                partial(agent.update, batch), warmup=0, repeats=args.repeats, device=device
             )
     lines = [
         f"update times on {device} ({torch.get_num_threads()} threads), batch {args.batch_size}, "

@@ -37,6 +37,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gnn-sum": ("gnn", {"q_aggregate": "sum"}),
     "gnn-gated": ("gnn", {"conv": "gated"}),
     "gnn-gated-sum": ("gnn", {"conv": "gated", "q_aggregate": "sum"}),
+    "gnn-gated-unshared": ("gnn", {"conv": "gated", "shared_rounds": False}),
+    "gnn-dense-unshared": ("gnn", {"graph": "dense", "shared_rounds": False}),
     "gnn-dense": ("gnn", {"graph": "dense"}),
     "gnn-dense-sum": ("gnn", {"graph": "dense", "q_aggregate": "sum"}),
     "transformer-sum": ("transformer", {"q_aggregate": "sum"}),

@@ -8,6 +8,7 @@ import pytest
 import torch
 from torch_geometric.nn import DenseGraphConv, MessagePassing
 
+from morph.backbones import count_parameters
 from morph.backbones.gnn import (
     GRAPH_MODES,
     ChainConv,
@@ -229,3 +230,22 @@ def test_gated_round_is_parent_and_child_messages_then_a_gru_cell() -> None:
             message += w_up @ x[k + 1]
         expected = conv.update_cell(message[None], x[k][None])[0]
         torch.testing.assert_close(got[k], expected)
+
+
+@pytest.mark.parametrize(
+    ("conv", "graph"), [("smp", "sparse"), ("gated", "sparse"), ("smp", "dense")]
+)
+def test_unshared_rounds_have_a_layer_each(conv: str, graph: str) -> None:
+    base = dataclasses.replace(GNNBackbone.presets["tiny"], rounds=3, conv=conv, graph=graph)
+    shared = GNNBackbone.build_actor(make_spec(4), base)
+    unshared = GNNBackbone.build_actor(make_spec(4), dataclasses.replace(base, shared_rounds=False))
+    assert unshared.trunk.conv is None and len(unshared.trunk.convs) == 3
+    layer = sum(p.numel() for p in shared.trunk.conv.parameters())
+    assert count_parameters(unshared) == count_parameters(shared) + 2 * layer
+    rounds = {id(m) for m in unshared.trunk.convs}
+    assert len(rounds) == 3  # three distinct layers
+
+
+def test_shared_rounds_is_validated() -> None:
+    with pytest.raises(ValueError, match="shared_rounds must be a bool"):
+        GNNConfig(shared_rounds="no")  # type: ignore[arg-type]
