@@ -1,8 +1,11 @@
 """Backbone comparison with rliable: IQM and friends with stratified-bootstrap intervals,
 probability of improvement, performance profiles.
 
-Scores are final success rates in percent (``eval.csv``), as everywhere in the report, so the
-optimality gap is taken against 100. An interval needs two runs: for a group of one run (and a
+Scores are success rates in percent, so the optimality gap is taken against 100: the final
+evaluation's (``eval.csv``, ``score="final"``), as everywhere in the report, or the mean over a
+run's periodic evaluations (``metrics.csv``, ``score="auc"``: the normalised area under the
+learning curve, which measures how early and how steadily a run succeeds, and which a late dip
+or a lucky last evaluation moves less than it moves the final score). An interval needs two runs: for a group of one run (and a
 pair with one) its bounds are NaN, never rliable's zero-width bootstrap. A *task* is one
 (experiment, stage, condition, variant, morphology) cell that every compared backbone has; a backbone's
 score matrix is ``[seeds, tasks]`` over the seeds that have every task.
@@ -28,6 +31,9 @@ from analysis.load import RunTable
 
 TASK_KEYS: tuple[str, ...] = ("experiment", "stage", "condition", "variant", "morphology")
 """Columns that identify one task (``variant``: which group of seeds, :mod:`analysis.load`)."""
+
+SCORES: tuple[str, ...] = ("final", "auc")
+"""What :func:`score_matrices` scores: the final evaluation, or the mean periodic evaluation."""
 
 AGGREGATES: tuple[str, ...] = ("IQM", "Median", "Mean", "Optimality gap")
 """rliable aggregates reported, by name (optimality gap below 100 %: lower is better)."""
@@ -82,13 +88,29 @@ class ScoreSet:
 
 
 def score_matrices(
-    table: RunTable, by: str = "backbone", experiments: Sequence[str] | None = None
+    table: RunTable,
+    by: str = "backbone",
+    experiments: Sequence[str] | None = None,
+    score: str = "final",
 ) -> ScoreSet:
-    """Build ``[seeds, tasks]`` matrices of final success (%) per value of ``by``."""
+    """Build ``[seeds, tasks]`` matrices of success (%) per value of ``by``: the final evaluation
+    (``score="final"``) or the mean of each (run, morphology)'s periodic evaluations
+    (``score="auc"``)."""
+    if score not in SCORES:
+        raise ValueError(f"score must be one of {SCORES}; got {score!r}")
     notes: list[str] = []
-    if table.evals.empty:
+    if score == "auc":
+        m = table.metrics
+        curves = m[m["metric"] == "success_rate"] if not m.empty else m
+        if curves.empty:
+            return ScoreSet({}, (), {}, ("no periodic success_rate rows: nothing to compare",))
+        ev = curves.assign(success_rate=curves["value"].astype(float))
+        ev = ev.groupby(["run", "morphology"], as_index=False)["success_rate"].mean()
+        ev = table.with_runs(ev)
+    elif table.evals.empty:
         return ScoreSet({}, (), {}, ("no eval.csv rows: nothing to compare",))
-    ev = table.with_runs(table.evals)
+    else:
+        ev = table.with_runs(table.evals)
     if experiments is not None:
         ev = ev[ev["experiment"].isin(list(experiments))]
     ev = ev.assign(score=100.0 * ev["success_rate"].astype(float))

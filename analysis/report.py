@@ -420,6 +420,23 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
             "backbones_improvement_probability",
             "Backbones: probability of improvement",
         )
+    auc = aggregate.score_matrices(table, score="auc")
+    if auc.scores:
+        a, _, _ = aggregate.aggregate_intervals(auc.scores, reps, seed)
+        rep.table(
+            a.rename(columns=_PCT_COLUMNS),
+            "backbones_auc_aggregates",
+            f"Backbones: aggregate mean success (%) over the periodic evaluations (the normalised area under the learning curve), {len(auc.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs)",
+            floatfmt=".1f",
+        )
+        if len(auc.scores) >= 2:
+            auc_poi, _, _ = aggregate.improvement_probabilities(auc.scores, reps, seed)
+            rep.table(
+                auc_poi,
+                "backbones_auc_improvement_probability",
+                "Backbones: probability of improvement P(X > Y) of the mean periodic success (95 % CIs)",
+                floatfmt=".3f",
+            )
     taus = np.linspace(0.0, 100.0, PROFILE_TAUS)
     profiles, pcis = aggregate.performance_profiles(score_set.scores, taus, reps, seed)
     rep.figure(

@@ -297,3 +297,20 @@ def test_markdown_says_no_interval_for_one_seed() -> None:
     md = to_markdown(frame, "t", "f")
     assert md.count("n = 1: no interval") == 2
     assert "12.3" in md and "56.8" in md and "nan" not in md
+
+
+def test_auc_scores_are_the_mean_periodic_success(tmp_path: Path, make_run) -> None:
+    for b, level in (("gru", 0.8), ("mlp", 0.2)):
+        for seed in range(2):
+            curve = [(1000, 0.0), (2000, level), (3000, level + 0.1 * seed)]
+            make_run(tmp_path, experiment="f", stage="scratch", condition="scratch", backbone=b,
+                     seed=seed, target="env4", curve=curve, evals={"env4": 0.0})  # fmt: skip
+    table = load_runs(tmp_path)
+    auc = aggregate.score_matrices(table, score="auc")
+    assert auc.tasks == (("f", "scratch", "scratch", "", "env4"),)
+    assert np.allclose(auc.scores["gru"][:, 0], [100 * 1.6 / 3, 100 * 1.7 / 3])
+    assert np.allclose(auc.scores["mlp"][:, 0], [100 * 0.4 / 3, 100 * 0.5 / 3])
+    final = aggregate.score_matrices(table)  # the final evaluation: 0 for both
+    assert np.allclose(final.scores["gru"], 0.0) and np.allclose(final.scores["mlp"], 0.0)
+    with pytest.raises(ValueError, match="score must be one of"):
+        aggregate.score_matrices(table, score="best")
