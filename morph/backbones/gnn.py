@@ -79,7 +79,7 @@ class GNNConfig:
     parameters at the same arithmetic; a way to match another backbone's parameter count)."""
     graph: str = "sparse"
     """How the chain is executed (:data:`GRAPH_MODES`): ``"sparse"`` builds the SMP-style flat
-    graph of real links (:func:`chain_graph`) and runs :class:`ChainConv`; ``"dense"`` keeps the
+    graph of real links (:func:`chain_graph`) and runs the ``conv`` layer on it; ``"dense"`` keeps the
     padded ``[B, N, H]`` layout and passes messages with torch-geometric's
     :class:`~torch_geometric.nn.DenseGraphConv` over ``[B, N, N]`` parent and child adjacencies
     (:func:`dense_chain`). Both compute the same function (a message MLP over ``[source,
@@ -246,6 +246,7 @@ class ChainEncoder(_Rounds):
         hidden: node state size.
         rounds: rounds of message passing.
         conv: :data:`CONVS` entry.
+        shared: one layer for every round (``conv``), or one per round (``convs``).
     """
 
     def __init__(
