@@ -277,7 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="CASE",
         default=None,
         help="time these agents' updates in interleaved rounds instead of --backbone's: "
-        "backbone[:preset][,FIELD=VALUE...][,compile], e.g. gnn:smp or transformer,layers=1",
+        "backbone[:preset][,FIELD=VALUE...][,compile], e.g. gnn:smp or transformer,layers=1 "
+        "(default: none, time --backbone)",
     )
     p.add_argument(
         "--rounds", type=int, default=3, help="interleaved rounds of --repeats updates (--compare)"
