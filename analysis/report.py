@@ -376,12 +376,8 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
     if not score_set.scores:
         rep.notes.append("backbone comparison: no scores; skipped")
         return
-    agg, point, interval = aggregate.aggregate_intervals(score_set.scores, reps, seed)
-    rep.table(
-        agg.rename(columns=_PCT_COLUMNS),
-        "backbones_aggregates",
-        f"Backbones: aggregate final success (%) over {len(score_set.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs, {reps} reps, seed {seed})",
-        floatfmt=".1f",
+    point, interval = _aggregate_table(
+        rep, score_set, "backbones_aggregates", "final success", reps, seed
     )
     n_runs = {g: int(m.shape[0]) for g, m in score_set.scores.items()}
     rep.figure(
@@ -422,13 +418,8 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
         )
     auc = aggregate.score_matrices(table, score="auc")
     if auc.scores:
-        a, _, _ = aggregate.aggregate_intervals(auc.scores, reps, seed)
-        rep.table(
-            a.rename(columns=_PCT_COLUMNS),
-            "backbones_auc_aggregates",
-            f"Backbones: aggregate mean success (%) over the periodic evaluations (the normalised area under the learning curve), {len(auc.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs)",
-            floatfmt=".1f",
-        )
+        what = "mean success over the periodic evaluations (the normalised area under the curve)"
+        _aggregate_table(rep, auc, "backbones_auc_aggregates", what, reps, seed)
         if len(auc.scores) >= 2:
             auc_poi, _, _ = aggregate.improvement_probabilities(auc.scores, reps, seed)
             rep.table(
@@ -444,6 +435,21 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
         "backbones_performance_profile",
         "Backbones: performance profiles of final success (95 % bands)",
     )
+
+
+def _aggregate_table(
+    rep: _Report, score_set: aggregate.ScoreSet, stem: str, what: str, reps: int, seed: int
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Write the rliable aggregates of ``score_set`` as table ``stem``; returns their point
+    estimates and intervals (for a figure)."""
+    agg, point, interval = aggregate.aggregate_intervals(score_set.scores, reps, seed)
+    rep.table(
+        agg.rename(columns=_PCT_COLUMNS),
+        stem,
+        f"Backbones: aggregate {what} (%) over {len(score_set.tasks)} tasks (rliable, 95 % stratified-bootstrap CIs, {reps} reps, seed {seed})",
+        floatfmt=".1f",
+    )
+    return point, interval
 
 
 _PCT_COLUMNS: dict[str, str] = {

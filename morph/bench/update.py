@@ -103,19 +103,28 @@ def _summary(name: str, times: list[float]) -> str:
     return f"{name}: median {med:.2f} ms (IQR {q1:.2f}-{q3:.2f} ms, n={len(times)})"
 
 
+def build_agent(
+    args: argparse.Namespace, backbone: str, preset: str, overrides: Sequence[str], compile_: bool
+) -> SACAgent:
+    """The agent of one measurement: ``backbone``'s ``preset`` with ``overrides``, at the batch
+    size, link count, temperature mode and device of ``args``."""
+    spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=args.n_max)
+    config = SACConfig(batch_size=args.batch_size, alpha_mode=args.alpha_mode, compile=compile_)
+    backbone_config = apply_overrides(
+        get_backbone(backbone).presets[preset], list(overrides), "backbone"
+    )
+    return SACAgent(
+        backbone, spec, backbone_config, config, num_groups=args.n_max,
+        device=torch.device(args.device), seed=0,
+    )  # fmt: skip
+
+
 def measure(args: argparse.Namespace) -> list[str]:
     """Build the agent, time its update and its act; returns (and prints) the result lines."""
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
-    spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=args.n_max)
-    config = SACConfig(batch_size=args.batch_size, alpha_mode=args.alpha_mode, compile=args.compile)
-    backbone_config = apply_overrides(
-        get_backbone(args.backbone).presets[args.preset], args.overrides, "backbone"
-    )
-    agent = SACAgent(
-        args.backbone, spec, backbone_config, config, num_groups=args.n_max, device=device, seed=0
-    )
+    agent = build_agent(args, args.backbone, args.preset, args.overrides, args.compile)
     batch = synthetic_batch(args.batch_size, args.n_max, device=device, min_links=args.min_links)
     obs = synthetic_batch(
         args.num_envs, args.n_max, seed=1, device=device, min_links=args.min_links
@@ -191,19 +200,10 @@ def compare(args: argparse.Namespace) -> list[str]:
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
-    spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=args.n_max)
     batch = synthetic_batch(args.batch_size, args.n_max, device=device, min_links=args.min_links)
     agents = []
     for case in args.compare:
-        backbone_config = apply_overrides(
-            get_backbone(case.backbone).presets[case.preset], list(case.overrides), "backbone"
-        )
-        config = SACConfig(batch_size=args.batch_size, alpha_mode=args.alpha_mode,
-                           compile=case.compile)  # fmt: skip
-        agent = SACAgent(
-            case.backbone, spec, backbone_config, config, num_groups=args.n_max, device=device,
-            seed=0,
-        )  # fmt: skip
+        agent = build_agent(args, case.backbone, case.preset, case.overrides, case.compile)
         time_calls(partial(agent.update, batch), warmup=args.warmup, repeats=0, device=device)
         agents.append(agent)
     times: list[list[float]] = [[] for _ in agents]
