@@ -9,7 +9,8 @@ left out unless asked for; unreadable files are skipped with a note, never a cra
 Runs are seeds of one *group* only when everything but the seed matches: the group key
 (:func:`group_key`) is every :class:`morph.config.TrainConfig` field of ``config.json`` except
 ``seed``, with the ``seed`` tag left out of ``tags`` and ``init_from`` replaced by the group of the
-run whose checkpoint it names. Where one (experiment, stage, condition, backbone) cell holds
+run whose checkpoint it names, and the network the run built (``backbone_config``, so two versions
+of one preset never pool). Where one (experiment, stage, condition, backbone) cell holds
 several groups, each group's ``variant`` names the fields in which they differ; every statistic
 over seeds is taken per group. A group with the same seed in two runs keeps the first by path.
 """
@@ -200,7 +201,32 @@ def group_key(config: Mapping[str, Any], init_group: str | None = None) -> dict[
         elif f.name == "init_from" and value and init_group is not None:
             value = {"group": init_group}
         key[f.name] = value
+    networks = _network_key(config)
+    if networks is not None:
+        key["backbone_config"] = networks
     return key
+
+
+def _network_key(config: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The network a run built: ``config.json``'s ``backbone_config`` (the preset with every
+    override applied), fields the file lacks filled in with the backbone's ``Config`` defaults.
+
+    A preset may change between versions (the ``gnn``'s ``default`` did), so the preset name alone
+    does not tell two networks apart. A field a file lacks was written before that option existed,
+    and an option's default is the behaviour from before it. ``None`` where the file has no
+    ``backbone_config`` (not part of the key, as before the field was recorded).
+    """
+    given = config.get("backbone_config")
+    if not isinstance(given, dict):
+        return None
+    defaults: dict[str, Any] = {}
+    try:
+        from morph.backbones import get_backbone
+
+        defaults = _plain(dataclasses.asdict(get_backbone(str(config.get("backbone"))).Config()))
+    except (ValueError, KeyError, TypeError):
+        pass  # an unregistered backbone, or a Config without defaults: the file as written
+    return {**defaults, **_plain(given)}
 
 
 def _effective(given: object, derived: Mapping[str, Any], scope: str) -> list[str]:

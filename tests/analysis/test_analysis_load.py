@@ -134,6 +134,41 @@ def test_a_run_from_before_recipes_groups_with_the_sac_recipe() -> None:
     assert group_key(legacy) == group_key(plain) != group_key(morph)
 
 
+def test_two_versions_of_one_preset_are_not_pooled_but_a_field_added_later_is_its_default(
+    tmp_path: Path, make_run
+) -> None:
+    import dataclasses
+
+    from morph.backbones import get_backbone
+
+    gated = dataclasses.asdict(get_backbone("gnn").presets["default"])
+    smp = dataclasses.asdict(get_backbone("gnn").presets["smp"])
+    before_option = {k: v for k, v in gated.items() if k != "shared_rounds"}
+    assert gated["shared_rounds"] is True  # (the field's default: the behaviour before it)
+    run = {"backbone": "gnn", "preset": "default"}
+    assert group_key({**run, "seed": 0, "backbone_config": gated}) == group_key(
+        {**run, "seed": 1, "backbone_config": before_option}
+    )
+    assert group_key({**run, "seed": 0, "backbone_config": gated}) != group_key(
+        {**run, "seed": 1, "backbone_config": smp}
+    )
+    # in a cell the two versions are two groups, told apart by what differs in their networks
+    for seed, network in enumerate((gated, smp)):
+        make_run(
+            tmp_path,
+            experiment="f",
+            stage="scratch",
+            condition="scratch",
+            backbone="gnn",
+            seed=seed,
+            evals={"env4": 0.5},
+            config={"preset": "default", "backbone_config": network},
+        )
+    runs = load_runs(tmp_path).runs
+    assert runs["group"].nunique() == 2
+    assert all("backbone_config.conv=" in v for v in runs["variant"])
+
+
 def test_model_label_names_preset_and_recipe() -> None:
     assert model_label("gru", None) == model_label("gru", "default", "sac") == "gru"
     assert model_label("gru", "paper", "paper") == "gru[paper]"
