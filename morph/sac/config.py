@@ -75,6 +75,12 @@ class SACConfig:
     """``"auto-shared"`` (one learned alpha), ``"auto-per-group"`` (one per training morphology
     group) or ``"fixed"`` (``init_alpha`` for ever). See :mod:`morph.sac.alpha`."""
 
+    backup_entropy: bool = True
+    """Whether the critics' TD target carries the entropy bonus, ``- alpha_b log pi(a'|s')`` (soft
+    Q-learning, as in Haarnoja et al.). ``False`` bootstraps from ``min_j Q'_j(s', a')`` alone
+    (jaxrl's ``backup_entropy=False``): the critics then estimate the task's return, whose scale does
+    not move as the temperature falls, and the entropy acts only through the actor's loss."""
+
     target_entropy_per_joint: float = -1.0
     """Target entropy per real joint; a sample's target is this times its number of real links."""
 
@@ -214,8 +220,9 @@ class SACConfig:
             raise ValueError(
                 f"matmul_precision must be one of {MATMUL_PRECISIONS}; got {self.matmul_precision!r}"
             )
-        if not isinstance(self.compile, bool):
-            raise ValueError(f"compile must be a bool; got {self.compile!r}")
+        for name in ("compile", "backup_entropy"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be a bool; got {getattr(self, name)!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain ``dict`` of the fields (for ``config.json`` and checkpoints)."""

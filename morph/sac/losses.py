@@ -3,7 +3,7 @@
 Every term is per sample, with ``alpha_b = alpha[group_b]`` looked up by the caller:
 
 * critic target ``y = r + discount * (1 - terminated) * (min_j Q'_j(s', a') - alpha_b log pi(a'|s'))``
-  with ``a' ~ pi(.|s')``: a time-limit step (``truncated``) still bootstraps, a success
+  with ``a' ~ pi(.|s')`` (the entropy term only with ``sac.backup_entropy``, the default): a time-limit step (``truncated``) still bootstraps, a success
   (``terminated``) does not. ``discount`` is ``gamma``, or the batch's ``gamma ** m`` for m-step
   transitions (``sac.n_step``), whose ``r`` is then the m-step return;
 * critic loss ``L(Q_1(s, a), y) + L(Q_2(s, a), y)`` with ``L`` MSE (default) or Huber;
@@ -81,6 +81,14 @@ def bootstrap(batch: Batch, soft_value: torch.Tensor, config: SACConfig) -> torc
     return batch.reward + discount * not_done * soft_value  # [B]
 
 
+def soft_value(
+    q_next: torch.Tensor, alpha: torch.Tensor, log_prob: torch.Tensor, config: SACConfig
+) -> torch.Tensor:
+    """The value the target bootstraps from: ``min Q'(s', a') - alpha_b log pi(a'|s')``, or
+    ``min Q'(s', a')`` alone without ``config.backup_entropy``; ``[B]`` from three ``[B]``."""
+    return q_next - alpha * log_prob if config.backup_entropy else q_next
+
+
 def regression(
     q1: torch.Tensor, q2: torch.Tensor, y: torch.Tensor, config: SACConfig
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -104,7 +112,7 @@ def critic_target(
     q_next = torch.minimum(
         nets.target_critics[0](*obs, nxt.action), nets.target_critics[1](*obs, nxt.action)
     )  # [B]
-    return bootstrap(batch, q_next - alpha * nxt.log_prob, config)  # [B]
+    return bootstrap(batch, soft_value(q_next, alpha, nxt.log_prob, config), config)  # [B]
 
 
 def critic_loss(
@@ -145,8 +153,8 @@ def crossq_critic_loss(
     finally:
         nets.critics.eval()
     with torch.no_grad():
-        soft_next = torch.minimum(q1_next, q2_next) - alpha * nxt.log_prob  # [B]
-        y = bootstrap(batch, soft_next, config)  # [B]
+        q_next = torch.minimum(q1_next, q2_next)  # [B]
+        y = bootstrap(batch, soft_value(q_next, alpha, nxt.log_prob, config), config)  # [B]
     loss, q_mean = regression(q1, q2, y, config)
     return CriticTerms(loss, q_mean, y)
 

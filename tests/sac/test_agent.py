@@ -341,3 +341,23 @@ def test_the_target_bootstraps_with_the_batch_discount() -> None:
     soft_v = (one_step - batch.reward) / 0.9
     torch.testing.assert_close(squared, batch.reward + 0.81 * soft_v)
     assert squared[1] == batch.reward[1]  # a success is not bootstrapped
+
+
+def test_without_backup_entropy_the_target_is_the_hard_q_and_ignores_alpha() -> None:
+    batch = make_batch(MIXED, seed=5, terminated=[True] + [False] * 7)
+    noise = torch.randn(len(MIXED), SPEC.n_max, generator=torch.Generator().manual_seed(0))
+    targets = {}
+    for backup in (True, False):
+        agent = _agent(FixedQBackbone, gamma=0.9, backup_entropy=backup)
+        for a in (0.1, 2.0):
+            alpha = torch.full((len(MIXED),), a)
+            targets[backup, a] = losses.critic_target(agent.nets, batch, noise, alpha, agent.config)
+    mean, log_std = agent.policy(batch.next_tokens, batch.mask, batch.next_globals)
+    nxt = sample_masked_tanh_gaussian(mean, log_std, batch.mask, noise=noise)
+    q_next = FixedQBackbone.C + nxt.action.sum(dim=-1)  # [B] (both target critics)
+    hard = batch.reward + 0.9 * (~batch.terminated).float() * q_next
+    torch.testing.assert_close(targets[False, 0.1], hard)
+    torch.testing.assert_close(targets[False, 2.0], hard)
+    soft = batch.reward + 0.9 * (~batch.terminated).float() * (q_next - 2.0 * nxt.log_prob)
+    torch.testing.assert_close(targets[True, 2.0], soft)
+    assert not torch.allclose(targets[True, 0.1], targets[True, 2.0])

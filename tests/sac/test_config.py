@@ -17,6 +17,7 @@ def test_defaults_are_the_documented_ones():
     assert cfg.target_entropy_per_joint == -1.0
     assert (cfg.critic_loss, cfg.huber_delta) == ("mse", 1.0)
     assert (cfg.her_future_k, cfg.her_strategy) == (0, "future")
+    assert cfg.backup_entropy is True
     assert isinstance(cfg.learning_starts, int) and isinstance(cfg.buffer_size, int)
 
 
@@ -41,6 +42,7 @@ def test_defaults_are_the_documented_ones():
         ("critic_loss", "l1", "critic_loss must be one of"),
         ("huber_delta", 0.0, "huber_delta must be > 0"),
         ("her_strategy", "final", r"her_strategy must be one of \('future', 'window'\)"),
+        ("backup_entropy", "no", "backup_entropy must be a bool"),
     ],
 )
 def test_bad_values_raise_clear_errors(field, value, match):

@@ -87,3 +87,21 @@ def test_bad_combinations_are_one_line_errors() -> None:
         get_backbone("gru").Config(critic_batch_renorm=True)  # LayerNorm is on by default
     with pytest.raises(ValueError, match="q_aggregate='mean'"):
         get_backbone("transformer").Config(q_aggregate="sum", **CROSSQ)
+
+
+def test_without_backup_entropy_the_joint_pass_target_ignores_alpha() -> None:
+    batch = make_batch(MIXED, seed=2)
+    noise = torch.zeros(len(MIXED), SPEC.n_max)
+    targets = [
+        losses.crossq_critic_loss(
+            (agent := _crossq_agent("gru", backup_entropy=False)).nets,
+            batch, noise, torch.full((len(MIXED),), a), agent.config,
+        ).target
+        for a in (0.1, 2.0)
+    ]  # fmt: skip
+    torch.testing.assert_close(targets[0], targets[1])
+    soft = _crossq_agent("gru")
+    with_entropy = losses.crossq_critic_loss(
+        soft.nets, batch, noise, torch.full((len(MIXED),), 2.0), soft.config
+    ).target
+    assert not torch.allclose(with_entropy, targets[0])
