@@ -22,6 +22,7 @@ EXPERIMENT_TITLES: Mapping[str, str] = {
     "e_backbones": "Backbone ablation",
     "f_learning_env4": "Learning env4 from scratch",
     "g_time_to_result": "Time to result on env4",
+    "h_extrapolation": "Extrapolation beyond the training arms",
 }
 """Titles of the experiments of ``baselines/``, by the ``experiment`` tag."""
 

@@ -321,6 +321,7 @@ EXPECTED_COUNTS = {
     "d_domain_randomisation.yaml": (6, 5 * 6),
     "e_backbones.yaml": (4 * 23, 4 * 200),
     "f_learning_env4.yaml": (4, 4 * 3),
+    "h_extrapolation.yaml": (2, 4 * 5),
 }
 
 
@@ -331,7 +332,8 @@ def test_baselines_expand_at_both_sizes(name: str) -> None:
     assert (len(smoke.runs), len(full.runs)) == EXPECTED_COUNTS[name]
     assert all(r.args["preset"] == "tiny" and int(r.args["total_steps"]) <= 500 for r in smoke.runs)
     # only gru has a paper preset
-    preset = "default" if name in ("e_backbones.yaml", "f_learning_env4.yaml") else "paper"
+    beyond_paper = ("e_backbones.yaml", "f_learning_env4.yaml", "h_extrapolation.yaml")
+    preset = "default" if name in beyond_paper else "paper"
     assert all(r.args["final_eval_episodes"] == "200" for r in full.runs)
     assert {r.args["preset"] for r in full.runs} == {preset}
     assert all("--no-progress" in r.command_args(Path("/r")) for r in full.runs)
@@ -360,3 +362,28 @@ def test_baseline_protocols() -> None:
         r.run_id for r in load_sweep(BASELINES / "a_transfer_2+4_to_3.yaml", size="smoke").runs
     }
     assert gru_a <= {r.run_id for r in e.runs}
+
+
+def test_the_extrapolation_split_tests_outside_what_it_trains_on() -> None:
+    from morph.morphology import L, parse_sampler, parse_spec
+
+    runs = load_sweep(BASELINES / "h_extrapolation.yaml", size="morph").runs
+    assert {r.args["backbone"] for r in runs} == {"gru", "mlp", "gnn", "transformer"}
+    (envs,) = {r.args["envs"] for r in runs}
+    sampler = parse_sampler(envs)
+    lo, hi = sampler.length_range
+    assert sampler.n_links == (2, 4) and sampler.noise_prob == 0.0
+    (evals,) = {r.args["eval_envs"] for r in runs}
+    arms = [parse_spec(s) for s in evals.split(",")]
+    assert all(m.noise_u is None and m.beta is None for m in arms)
+
+    def inside(m) -> bool:
+        units = [x / L for x in m.lengths]
+        return 2 <= m.n_links <= 4 and all(lo <= u <= hi for u in units)
+
+    more_links = [m for m in arms if m.n_links > 4]
+    other_lengths = [m for m in arms if m.n_links <= 4 and not inside(m)]
+    assert {m.n_links for m in more_links} == {5, 6}
+    assert any(max(m.lengths) / L > hi for m in other_lengths)
+    assert any(min(m.lengths) / L < lo for m in other_lengths)
+    assert sum(inside(m) for m in arms) >= 3  # and arms inside the training distribution
