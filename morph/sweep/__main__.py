@@ -5,9 +5,10 @@ Example::
     python -m morph.sweep baselines/a_transfer_2+4_to_3.yaml --size smoke --workers 2
     python -m morph.sweep baselines/e_backbones.yaml --executor ray --address auto
     python -m morph.sweep baselines/d_domain_randomisation.yaml --dry-run
+    python -m morph.sweep baselines/a_transfer_2+4_to_3.yaml --size cpu-morph --where seed=0
 
-Exit status: 0 when every run of the sweep is done, 1 when some failed or were skipped, 2 for a
-bad YAML or bad arguments.
+Exit status: 0 when every run of the sweep (with ``--where``, every selected run) is done, 1 when
+some failed or were skipped, 2 for a bad YAML or bad arguments.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from morph.sweep.index import INDEX_CSV, STATUS_DONE
 from morph.sweep.load import load_sweep
 from morph.sweep.runner import plan, run_sweep, summarise
 from morph.sweep.schema import DEFAULT_SIZE
+from morph.sweep.select import parse_where, select
 
 DEFAULT_ROOT: str = "runs"
 """Run root used without ``--root``."""
@@ -72,6 +74,15 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="print the runs and what would happen; run and write nothing",
     )
+    p.add_argument(
+        "--where",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="run only the runs tagged KEY=VALUE (repeat it: values of one key are alternatives, "
+        "different keys all apply), and the runs they start from, e.g. --where backbone=gnn "
+        "--where seed=0 (default: every run)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -81,6 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         sweep = load_sweep(args.yaml, size=args.size)
+        only = select(sweep, parse_where(args.where)) if args.where else None
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -91,15 +103,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: --workers must be >= 1; got {args.workers}", file=sys.stderr)
         return 2
     if args.dry_run:
-        planned = plan(sweep, args.root, retry_failed=args.retry_failed)
+        planned = plan(sweep, args.root, retry_failed=args.retry_failed, only=only)
         for p in planned:
+            if only is not None and p.spec.run_id not in only:
+                continue
             action = ("resume" if p.resume else "run") if p.due else p.record.status
             print(f"{action:8s} {p.spec.run_id}")
             if p.due:
                 print(f"         python -m {p.spec.program} {' '.join(p.record.args)}")
         due = sum(p.due for p in planned)
+        shown = len(planned) if only is None else len(only)
+        chosen = "" if only is None else f" selected of {len(planned)}"
         print(
-            f"{len(planned)} runs ({sweep.name}, size {sweep.size}): {due} to run, {len(planned) - due} not"
+            f"{shown} runs{chosen} ({sweep.name}, size {sweep.size}): {due} to run, "
+            f"{shown - due} not"
         )
         return 0
     try:
@@ -114,9 +131,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             executor,
             retry_failed=args.retry_failed,
             progress=not args.no_progress,
+            only=only,
         )
     finally:
         executor.close()
+    if only is not None:
+        records = [r for r in records if r.run_id in only]
     counts = summarise(records)
     index = args.root.absolute() / sweep.name / INDEX_CSV
     print(

@@ -26,7 +26,7 @@ from __future__ import annotations
 import datetime as dt
 import os
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -79,8 +79,18 @@ def _previous(root: Path, experiments: Sequence[str]) -> dict[str, RunRecord]:
     return out
 
 
-def plan(sweep: Sweep, root: str | Path, *, retry_failed: bool = False) -> list[PlannedRun]:
-    """What :func:`run_sweep` would do, from the files under ``root``; writes nothing."""
+def plan(
+    sweep: Sweep,
+    root: str | Path,
+    *,
+    retry_failed: bool = False,
+    only: Collection[str] | None = None,
+) -> list[PlannedRun]:
+    """What :func:`run_sweep` would do, from the files under ``root``; writes nothing.
+
+    With ``only`` (run ids, :func:`morph.sweep.select.select`), a run outside it is never due: it
+    keeps its status on disk, ``pending`` with the note ``not selected`` where it has not run.
+    """
     root = Path(root).absolute()
     previous = _previous(root, sweep.experiments)
     planned = []
@@ -116,10 +126,16 @@ def plan(sweep: Sweep, root: str | Path, *, retry_failed: bool = False) -> list[
         else:
             record.note = "to resume" if resume else "to run"
             due = True
-        if due:
+        if due and only is not None and spec.run_id not in only:
+            due, record.note = False, NOT_SELECTED
+        if due or record.note == NOT_SELECTED:
             record.status = STATUS_PENDING
         planned.append(PlannedRun(spec, record, due, resume))
     return planned
+
+
+NOT_SELECTED: str = "not selected"
+"""The note of a run left out by a selection (``--where``) that has yet to run."""
 
 
 def priority(planned: Sequence[PlannedRun]) -> dict[str, tuple[int, int, int, int]]:
@@ -186,6 +202,7 @@ def run_sweep(
     *,
     retry_failed: bool = False,
     progress: bool = True,
+    only: Collection[str] | None = None,
 ) -> list[RunRecord]:
     """Run the due runs of ``sweep`` on ``executor`` and write the indices.
 
@@ -195,21 +212,23 @@ def run_sweep(
         executor: where jobs run (it is not closed here).
         retry_failed: rerun runs that failed in an earlier sweep.
         progress: show a tqdm bar on stderr (done/failed/skipped).
+        only: run only these run ids (:func:`plan`); the others stay as they are on disk.
 
     Returns:
         The index rows of every run of the sweep, in sweep order.
     """
     root = Path(root).absolute()
     cwd = os.getcwd()
-    planned_runs = plan(sweep, root, retry_failed=retry_failed)
+    planned_runs = plan(sweep, root, retry_failed=retry_failed, only=only)
     planned = {p.spec.run_id: p for p in planned_runs}
     order = priority(planned_runs)
     records: dict[str, RunRecord] = {rid: replace(p.record) for rid, p in planned.items()}
     for rec in records.values():
         rec.updated_at = rec.updated_at or _now()
     due = [rid for rid, p in planned.items() if p.due]
-    bar = _Progress(len(records), sweep.name, progress)
-    for rec in records.values():
+    counted = [r for r in records.values() if r.note != NOT_SELECTED]
+    bar = _Progress(len(counted), sweep.name, progress)
+    for rec in counted:
         if rec.run_id not in due:
             bar.count(rec.status)
 
