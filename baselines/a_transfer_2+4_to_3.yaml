@@ -75,14 +75,17 @@ sizes:
       finetune: {args: {total_steps: 60000}}
   # The morph rows: the same CPU-sized experiment with the default recipe, morph2
   # (morph/recipes.py), whose default job passes the paper's 2+4 -> 3 figures by 70-80k steps;
-  # 100k of pretraining and 40k of fine-tuning (about 27 and 10 min on one core of a 2-core CPU).
+  # 100k of pretraining and 40k of fine-tuning (about 27 and 10 min for the gru on one core of a
+  # 2-core CPU; the mlp takes about 0.7x that, the transformer 1.5x, the gnn 2.3x). Every backbone
+  # at its default preset: the gru's rows are the paper experiment's morph rows (5 seeds), the
+  # others the backbone comparison's 2+4 -> 3 cell (3 seeds: --where seed=0 --where seed=1 ...).
   cpu-morph:
     args:
       preset: default
       recipe: morph2
       eval_every: 10000
     grid:
-      backbone: [gru]
+      backbone: [gru, mlp, gnn, transformer]
       seed: [0, 1, 2, 3, 4]
     stages:
       pretrain: {args: {total_steps: 100000}}
