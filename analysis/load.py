@@ -113,6 +113,15 @@ def model_label(backbone: object, preset: object, recipe: object = None) -> str:
     return label
 
 
+def parameters(config: Mapping[str, Any]) -> str:
+    """``"106,370 / 79,521"``: the parameters of the run's actor and of one critic, from
+    ``config.json``'s ``param_counts``; empty where the file has none."""
+    counts = config.get("param_counts")
+    if not isinstance(counts, dict) or not {"actor", "critic"} <= set(counts):
+        return ""
+    return f"{int(counts['actor']):,} / {int(counts['critic']):,}"
+
+
 UNTAGGED: str = "untagged"
 """The experiment of a run whose config has no ``tags.experiment`` (a run made by hand)."""
 
@@ -123,7 +132,7 @@ class RunTable:
 
     Attributes:
         root: the directory that was walked.
-        runs: one row per run (:data:`RUN_COLUMNS`).
+        runs: one row per run (:data:`RUN_COLUMNS`, then ``parameters``, :func:`parameters`).
         metrics: ``metrics.csv`` of every run, long format, with a ``run`` column.
         evals: ``eval.csv`` of every run, with a ``run`` column.
         notes: what was skipped and why.
@@ -465,6 +474,7 @@ def load_runs(
     if not rows:
         notes.append(f"no finished runs under {root}")
     runs = pd.DataFrame(rows, columns=list(RUN_COLUMNS))
+    runs["parameters"] = [parameters(configs[run]) for run in runs["run"]]
     metrics = _concat(metric_frames, ("run", *METRIC_COLUMNS))
     evals = _concat(eval_frames, ("run", *EVAL_COLUMNS))
     sizes = sorted(str(s) for s in runs["size"].dropna().unique())

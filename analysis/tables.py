@@ -177,15 +177,17 @@ GROUP_COLUMNS: tuple[str, ...] = (
     "backbone",
     "target",
     "total_steps",
+    "parameters",
     "n",
     "seeds",
 )
-"""Columns of :func:`seed_groups`."""
+"""Columns of :func:`seed_groups`; ``parameters`` is the actor's and one critic's
+(:func:`analysis.load.parameters`)."""
 
 
 def seed_groups(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per group of seeds of :attr:`analysis.load.RunTable.runs`: its cell, its variant,
-    how many seeds it pools and which."""
+    its networks' parameter counts, how many seeds it pools and which."""
     if runs.empty:
         return pd.DataFrame(columns=list(GROUP_COLUMNS))
     rows = []
@@ -193,7 +195,7 @@ def seed_groups(runs: pd.DataFrame) -> pd.DataFrame:
         first = g.iloc[0]
         rows.append(
             {
-                **{c: first[c] for c in GROUP_COLUMNS[1:-2]},
+                **{c: first.get(c, "") for c in GROUP_COLUMNS[1:-2]},
                 "group": group,
                 "n": len(g),
                 "seeds": ", ".join(str(s) for s in sorted(g["seed"])),

@@ -169,6 +169,21 @@ def test_two_versions_of_one_preset_are_not_pooled_but_a_field_added_later_is_it
     assert all("backbone_config.conv=" in v for v in runs["variant"])
 
 
+def test_parameter_counts_are_read_and_shown_per_group(tmp_path: Path, make_run) -> None:
+    from analysis.tables import seed_groups
+
+    counts = {"actor": 106370, "critic": 79521, "actor_trainable": 106370}
+    _evals_run(make_run, tmp_path, 0, 0.2, config={"param_counts": counts})
+    _evals_run(make_run, tmp_path, 1, 0.4, config={"param_counts": counts})
+    runs = load_runs(tmp_path).runs
+    assert list(runs["parameters"]) == ["106,370 / 79,521"] * 2
+    assert list(seed_groups(runs)["parameters"]) == ["106,370 / 79,521"]
+    (only,) = seed_groups(load_runs(tmp_path / "d" / "train").runs.drop(columns="parameters"))[
+        "parameters"
+    ]
+    assert only == ""  # (a runs table without the column)
+
+
 def test_model_label_names_preset_and_recipe() -> None:
     assert model_label("gru", None) == model_label("gru", "default", "sac") == "gru"
     assert model_label("gru", "paper", "paper") == "gru[paper]"
