@@ -26,10 +26,12 @@ pooled state to Q; ``"sum"`` applies an MLP per node and sums the per-node value
 
 ``trunk`` is the embedding plus the shared message-passing layer (:class:`ChainEncoder`).
 
-That is ``graph="sparse"``, the default. ``graph="dense"`` (``conv="smp"`` only) computes the same
-function in the padded ``[B, N, H]`` layout instead (:func:`dense_chain`, :class:`DenseChainConv`,
-:class:`DenseChainEncoder`): messages through torch-geometric's ``DenseGraphConv`` over ``[B, N, N]``
-parent and child adjacencies, padded slots zeroed.
+That is ``graph="sparse"``, the default. ``graph="dense"`` computes the same function in the
+padded ``[B, N, H]`` layout instead (:func:`dense_chain`, :class:`DenseChainEncoder`), over
+``[B, N, N]`` parent and child adjacencies, padded slots zeroed: for ``conv="smp"`` through
+torch-geometric's ``DenseGraphConv`` (:class:`DenseChainConv`), for ``conv="gated"`` by batched
+products with the adjacencies (:class:`DenseGatedChainConv`). Its shapes are static (no
+``nonzero``), so ``torch.compile`` takes the whole update as one graph.
 """
 
 from __future__ import annotations
@@ -82,8 +84,8 @@ class GNNConfig:
     graph of real links (:func:`chain_graph`) and runs the ``conv`` layer on it; ``"dense"`` keeps the
     padded ``[B, N, H]`` layout and passes messages with torch-geometric's
     :class:`~torch_geometric.nn.DenseGraphConv` over ``[B, N, N]`` parent and child adjacencies
-    (:func:`dense_chain`). Both compute the same function (a message MLP over ``[source,
-    target]`` per direction, a GRU update; ``tests/backbones/test_gnn.py``). Sparse computes real
+    (:func:`dense_chain`). Both compute the same function, for either ``conv``
+    (``tests/backbones/test_gnn.py``). Sparse computes real
     links only; dense computes every slot, with static shapes in the actor and the
     ``q_aggregate="mean"`` critic (no ``nonzero``: no host synchronisation, no graph break under
     ``torch.compile``; the ``"sum"`` critic selects the real links). Their update times are in
@@ -109,8 +111,6 @@ class GNNConfig:
             raise ValueError(f"shared_rounds must be a bool; got {self.shared_rounds!r}")
         if self.conv not in CONVS:
             raise ValueError(f"conv must be one of {CONVS}; got {self.conv!r}")
-        if self.conv == "gated" and self.graph != "sparse":
-            raise ValueError(f"conv='gated' runs on graph='sparse' only; got graph={self.graph!r}")
         if self.graph not in GRAPH_MODES:
             raise ValueError(f"graph must be one of {GRAPH_MODES}; got {self.graph!r}")
 
@@ -303,6 +303,36 @@ def dense_chain(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return down, down.transpose(1, 2)
 
 
+def dense_neighbours(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each slot's parent and child slot in the padded layout, as gather indices.
+
+    Args:
+        mask: ``[B, N]`` bool, True = real link.
+
+    Returns:
+        ``(parent [B, N], child [B, N])`` long: the slot of the previous and of the next real link
+        of the row (padded slots between them skipped, as in :func:`dense_chain`), ``-1`` where
+        a slot has none or is itself padded.
+    """
+    n = mask.shape[1]
+    slots = torch.arange(n, device=mask.device).expand_as(mask)  # [B, N]
+    last_real = torch.cummax(torch.where(mask, slots, -1), dim=1).values  # [B, N] <= i
+    parent = F.pad(last_real[:, :-1], (1, 0), value=-1)  # [B, N] last real slot < i
+    first_real = torch.where(mask, slots, n).flip(1).cummin(dim=1).values.flip(1)  # >= i
+    child = F.pad(first_real[:, 1:], (0, 1), value=n)  # [B, N] first real slot > i
+    none = torch.full_like(parent, -1)
+    parent = torch.where(mask & (parent >= 0), parent, none)
+    child = torch.where(mask & (child < n), child, none)
+    return parent, child
+
+
+def _gather_slots(h: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """``h[b, index[b, i]]`` per slot, 0 where ``index`` is ``-1``: ``[B, N, H]``."""
+    found = (index >= 0).unsqueeze(-1)  # [B, N, 1]
+    picked = torch.gather(h, 1, index.clamp(min=0).unsqueeze(-1).expand_as(h))  # [B, N, H]
+    return torch.where(found, picked, picked.new_zeros(()))
+
+
 class DenseChainConv(nn.Module):
     """:class:`ChainConv` in the padded layout: the same messages and GRU update, dense.
 
@@ -337,22 +367,60 @@ class DenseChainConv(nn.Module):
         return mask_links(gru_step(self.update_cell, x_rz, x_n, h), mask)  # [B, N, H]
 
 
-class DenseChainEncoder(_Rounds):
-    """Embed node features, then ``rounds`` rounds of one shared :class:`DenseChainConv`."""
+class DenseGatedChainConv(nn.Module):
+    """:class:`GatedChainConv` in the padded layout: the same parameters and the same function.
 
-    def __init__(self, in_dim: int, hidden: int, rounds: int, shared: bool = True) -> None:
+    Each slot's state is lifted once (``[W_down h; W_up h]``); link ``i`` receives its parent's
+    ``W_down`` half plus its child's ``W_up`` half, gathered along the slots
+    (:func:`dense_neighbours`: the same neighbours as the adjacencies of :func:`dense_chain`, in
+    ``O(N)`` rather than ``O(N^2)`` per arm), and its new state is ``GRUCell(message, h)``;
+    padded slots stay 0.
+
+    Args:
+        hidden: node state size.
+    """
+
+    def __init__(self, hidden: int) -> None:
+        super().__init__()
+        self.lift = nn.Linear(hidden, 2 * hidden, bias=False)
+        self.update_cell = nn.GRUCell(hidden, hidden)
+
+    def forward(
+        self, h: torch.Tensor, parent: torch.Tensor, child: torch.Tensor, mask: torch.Tensor
+    ) -> torch.Tensor:
+        """New states ``[B, N, H]`` (0 at padded slots) from ``h [B, N, H]`` and the
+        :func:`dense_neighbours` indices ``[B, N]``."""
+        to_child, to_parent = self.lift(h).chunk(2, dim=-1)  # [B, N, H] each
+        messages = _gather_slots(to_child, parent) + _gather_slots(to_parent, child)  # [B, N, H]
+        gates = F.linear(messages, self.update_cell.weight_ih, self.update_cell.bias_ih)
+        x_rz, x_n = gates.split((2 * h.shape[-1], h.shape[-1]), dim=-1)
+        return mask_links(gru_step(self.update_cell, x_rz, x_n, h), mask)  # [B, N, H]
+
+
+class DenseChainEncoder(_Rounds):
+    """Embed node features, then ``rounds`` rounds of one shared :class:`DenseChainConv`
+    (``conv="smp"``) or :class:`DenseGatedChainConv` (``conv="gated"``)."""
+
+    def __init__(
+        self, in_dim: int, hidden: int, rounds: int, conv: str = "smp", shared: bool = True
+    ) -> None:
         super().__init__()
         self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
-        self.conv = DenseChainConv(hidden) if shared else None
-        self.convs = (
-            None if shared else nn.ModuleList(DenseChainConv(hidden) for _ in range(rounds))
-        )
+        self.gated = conv == "gated"
+        layer = DenseGatedChainConv if self.gated else DenseChainConv
+        self.conv = layer(hidden) if shared else None
+        self.convs = None if shared else nn.ModuleList(layer(hidden) for _ in range(rounds))
         self.rounds = rounds
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Node states ``[B, N, H]`` (0 at padded slots) from features ``x [B, N, in_dim]``."""
-        down, up = dense_chain(mask)
         h = mask_links(self.embed(x), mask)  # [B, N, H]
+        if self.gated:
+            parent, child = dense_neighbours(mask)  # [B, N] each
+            for conv in self.round_layers():
+                h = conv(h, parent, child, mask)
+            return h
+        down, up = dense_chain(mask)
         for conv in self.round_layers():
             h = conv(h, down.to(h.dtype), up.to(h.dtype), mask)
         return h
@@ -369,7 +437,9 @@ def _dense_features(
 
 def _encoder(in_dim: int, config: GNNConfig) -> nn.Module:
     if config.graph == "dense":
-        return DenseChainEncoder(in_dim, config.hidden, config.rounds, config.shared_rounds)
+        return DenseChainEncoder(
+            in_dim, config.hidden, config.rounds, config.conv, config.shared_rounds
+        )
     return ChainEncoder(in_dim, config.hidden, config.rounds, config.conv, config.shared_rounds)
 
 

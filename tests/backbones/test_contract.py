@@ -41,6 +41,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gnn-dense-unshared": ("gnn", {"graph": "dense", "shared_rounds": False}),
     "gnn-dense": ("gnn", {"graph": "dense"}),
     "gnn-dense-sum": ("gnn", {"graph": "dense", "q_aggregate": "sum"}),
+    "gnn-dense-gated": ("gnn", {"graph": "dense", "conv": "gated"}),
+    "gnn-dense-gated-sum": ("gnn", {"graph": "dense", "conv": "gated", "q_aggregate": "sum"}),
     "transformer-sum": ("transformer", {"q_aggregate": "sum"}),
     "transformer-learned": ("transformer", {"position": "learned"}),
     "transformer-torch-attention": ("transformer", {"attention": "torch"}),

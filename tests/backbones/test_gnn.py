@@ -57,9 +57,7 @@ def test_layer_is_a_message_passing_module_shared_across_rounds() -> None:
     assert actor.trunk.rounds == SPARSE.rounds
 
 
-@pytest.mark.parametrize(
-    ("conv", "graph"), [("smp", g) for g in GRAPH_MODES] + [("gated", "sparse")]
-)
+@pytest.mark.parametrize(("conv", "graph"), [(c, g) for c in ("smp", "gated") for g in GRAPH_MODES])
 @pytest.mark.parametrize("rounds", [1, 2, 3])
 def test_information_travels_one_link_per_round(rounds: int, conv: str, graph: str) -> None:
     """The base link's action depends on tokens up to ``rounds`` links away, and no further."""
@@ -133,12 +131,30 @@ def test_q_aggregate(q_aggregate: str) -> None:
         ({"head_layers": -1}, "head_layers must be an int >= 0"),
         ({"q_aggregate": "max"}, "q_aggregate must be one of"),
         ({"conv": "gat"}, r"conv must be one of \('smp', 'gated'\)"),
-        ({"conv": "gated", "graph": "dense"}, "conv='gated' runs on graph='sparse' only"),
     ],
 )
 def test_config_is_validated(overrides: dict[str, object], message: str) -> None:
     with pytest.raises(ValueError, match=message):
         GNNConfig(**overrides)  # type: ignore[arg-type]
+
+
+def test_dense_neighbours_are_the_dense_adjacency() -> None:
+    from morph.backbones.gnn import dense_neighbours
+
+    mask = torch.tensor(
+        [
+            [True, True, True, False],
+            [True, False, True, True],
+            [False] * 4,
+            [True, False, False, False],
+        ]
+    )
+    down, up = dense_chain(mask)
+    parent, child = dense_neighbours(mask)
+    for index, adjacency in ((parent, down), (child, up)):
+        expected = torch.where(adjacency.sum(-1) > 0, adjacency.argmax(-1), -1)  # [B, N]
+        assert torch.equal(index, expected)
+    assert parent[1].tolist() == [-1, -1, 0, 2] and child[1].tolist() == [2, -1, 3, -1]
 
 
 def test_dense_adjacency_is_the_chain_graph() -> None:
@@ -182,10 +198,13 @@ def _copy_sparse_into_dense(sparse: torch.nn.Module, dense: torch.nn.Module) -> 
             last.bias.copy_(mlp[2].bias)
 
 
+@pytest.mark.parametrize("conv", ["smp", "gated"])
 @pytest.mark.parametrize("q_aggregate", ["mean", "sum"])
-def test_dense_and_sparse_compute_the_same_function(q_aggregate: str) -> None:
+def test_dense_and_sparse_compute_the_same_function(q_aggregate: str, conv: str) -> None:
     spec = make_spec(5)
-    base = dataclasses.replace(GNNBackbone.presets["tiny"], rounds=3, q_aggregate=q_aggregate)
+    base = dataclasses.replace(
+        GNNBackbone.presets["tiny"], rounds=3, q_aggregate=q_aggregate, conv=conv
+    )
     batch = make_batch([1, 3, 5, 2], 5, seed=4)
     mask = batch.mask.clone()
     mask[2] = torch.tensor([True, False, True, True, False])  # a gap between real links
@@ -193,7 +212,10 @@ def test_dense_and_sparse_compute_the_same_function(q_aggregate: str) -> None:
         torch.manual_seed(0)
         sparse = build(spec, dataclasses.replace(base, graph="sparse")).double()
         dense = build(spec, dataclasses.replace(base, graph="dense")).double()
-        _copy_sparse_into_dense(sparse, dense)
+        if conv == "smp":
+            _copy_sparse_into_dense(sparse, dense)
+        else:  # the same parameters, by name
+            dense.load_state_dict(sparse.state_dict())
         args = (batch.tokens, mask, batch.globals_)
         if build is GNNBackbone.build_critic:
             args = (*args, batch.actions)
@@ -232,9 +254,7 @@ def test_gated_round_is_parent_and_child_messages_then_a_gru_cell() -> None:
         torch.testing.assert_close(got[k], expected)
 
 
-@pytest.mark.parametrize(
-    ("conv", "graph"), [("smp", "sparse"), ("gated", "sparse"), ("smp", "dense")]
-)
+@pytest.mark.parametrize(("conv", "graph"), [(c, g) for c in ("smp", "gated") for g in GRAPH_MODES])
 def test_unshared_rounds_have_a_layer_each(conv: str, graph: str) -> None:
     base = dataclasses.replace(GNNBackbone.presets["tiny"], rounds=3, conv=conv, graph=graph)
     shared = GNNBackbone.build_actor(make_spec(4), base)
