@@ -41,6 +41,22 @@ sizes:
   morph:
     args: {recipe: morph2, eval_every: 2500, eval_episodes: 100}
     stages: {scratch: {args: {total_steps: 40000}}}
+  # The same cell at matched parameters: the gnn and the transformer sized to the gru's
+  # actor + 2 critics (265,412 parameters) within 20 %, each network within 20 % of the gru's
+  # (tests/sweep/test_sweep_spec.py checks it): the gnn with a layer of its own per round at
+  # hidden 60 (91,742 / 91,861), the transformer with 2 layers at d_model 72, ff 144 (85,394 /
+  # 90,793). In the report they are the cell's second gnn and transformer groups, told apart by
+  # their networks.
+  morph-matched-gnn:
+    args: {recipe: morph2, eval_every: 2500, eval_episodes: 100,
+           set: {backbone.hidden: 60, backbone.shared_rounds: false}}
+    grid: {backbone: [gnn]}
+    stages: {scratch: {args: {total_steps: 40000}}}
+  morph-matched-transformer:
+    args: {recipe: morph2, eval_every: 2500, eval_episodes: 100,
+           set: {backbone.layers: 2, backbone.d_model: 72, backbone.ff: 144}}
+    grid: {backbone: [transformer]}
+    stages: {scratch: {args: {total_steps: 40000}}}
   smoke:
     args:
       preset: tiny

@@ -387,3 +387,29 @@ def test_the_extrapolation_split_tests_outside_what_it_trains_on() -> None:
     assert any(max(m.lengths) / L > hi for m in other_lengths)
     assert any(min(m.lengths) / L < lo for m in other_lengths)
     assert sum(inside(m) for m in arms) >= 3  # and arms inside the training distribution
+
+
+@pytest.mark.parametrize("size", ["morph-matched-gnn", "morph-matched-transformer"])
+def test_the_matched_rows_have_the_grus_parameter_budget(size: str) -> None:
+    from morph.backbones import count_parameters, get_backbone
+    from morph.backbones.base import BackboneSpec
+    from morph.config import apply_overrides
+    from morph.layout import GLOBAL_DIM, TOKEN_DIM
+
+    spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=3)
+
+    def counts(name: str, overrides: list[str]) -> tuple[int, int]:
+        backbone = get_backbone(name)
+        config = apply_overrides(backbone.presets["default"], overrides, "backbone")
+        actor, critic = backbone.build_actor(spec, config), backbone.build_critic(spec, config)
+        return count_parameters(actor), count_parameters(critic)
+
+    runs = load_sweep(BASELINES / "f_learning_env4.yaml", size=size).runs
+    assert len(runs) == 3
+    args = runs[0].command_args(Path("/r"))
+    overrides = [args[i + 1].partition(".")[2] for i, a in enumerate(args) if a == "--set"]
+    assert overrides  # the size does change the network
+    actor, critic = counts(runs[0].args["backbone"], overrides)
+    gru_actor, gru_critic = counts("gru", [])
+    assert abs(actor / gru_actor - 1) <= 0.2 and abs(critic / gru_critic - 1) <= 0.2
+    assert abs((actor + 2 * critic) / (gru_actor + 2 * gru_critic) - 1) <= 0.2
