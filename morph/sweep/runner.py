@@ -226,7 +226,7 @@ def run_sweep(
     for rec in records.values():
         rec.updated_at = rec.updated_at or _now()
     due = [rid for rid, p in planned.items() if p.due]
-    counted = [r for r in records.values() if r.note != NOT_SELECTED]
+    counted = [r for r in records.values() if only is None or r.run_id in only]
     bar = _Progress(len(counted), sweep.name, progress)
     for rec in counted:
         if rec.run_id not in due:
