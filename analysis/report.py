@@ -404,12 +404,8 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
     if len(score_set.scores) < 2:
         rep.notes.append("probability of improvement: needs two or more backbones; skipped")
     else:
-        poi, probs, cis = aggregate.improvement_probabilities(score_set.scores, reps, seed)
-        rep.table(
-            poi,
-            "backbones_improvement_probability",
-            "Backbones: probability of improvement P(X > Y) (95 % CIs)",
-            floatfmt=".3f",
+        probs, cis = _improvement_table(
+            rep, score_set, "backbones_improvement_probability", "", reps, seed
         )
         rep.figure(
             figures.improvement_probabilities(probs, cis, n_runs, reps),
@@ -421,13 +417,8 @@ def _backbone_section(table: RunTable, rep: _Report, reps: int, seed: int) -> No
         what = "mean success over the periodic evaluations (the normalised area under the curve)"
         _aggregate_table(rep, auc, "backbones_auc_aggregates", what, reps, seed)
         if len(auc.scores) >= 2:
-            auc_poi, _, _ = aggregate.improvement_probabilities(auc.scores, reps, seed)
-            rep.table(
-                auc_poi,
-                "backbones_auc_improvement_probability",
-                "Backbones: probability of improvement P(X > Y) of the mean periodic success (95 % CIs)",
-                floatfmt=".3f",
-            )
+            stem, of = "backbones_auc_improvement_probability", " of the mean periodic success"
+            _improvement_table(rep, auc, stem, of, reps, seed)
     taus = np.linspace(0.0, 100.0, PROFILE_TAUS)
     profiles, pcis = aggregate.performance_profiles(score_set.scores, taus, reps, seed)
     rep.figure(
@@ -450,6 +441,18 @@ def _aggregate_table(
         floatfmt=".1f",
     )
     return point, interval
+
+
+def _improvement_table(
+    rep: _Report, score_set: aggregate.ScoreSet, stem: str, of: str, reps: int, seed: int
+) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+    """Write the probability of improvement between every pair of ``score_set``'s backbones as
+    table ``stem`` (``of`` says of what, after "P(X > Y)"); returns the probabilities and their
+    intervals (for a figure)."""
+    poi, probs, cis = aggregate.improvement_probabilities(score_set.scores, reps, seed)
+    title = f"Backbones: probability of improvement P(X > Y){of} (95 % CIs)"
+    rep.table(poi, stem, title, floatfmt=".3f")
+    return probs, cis
 
 
 _PCT_COLUMNS: dict[str, str] = {
