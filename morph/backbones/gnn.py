@@ -29,8 +29,8 @@ pooled state to Q; ``"sum"`` applies an MLP per node and sums the per-node value
 That is ``graph="sparse"``, the default. ``graph="dense"`` computes the same function in the
 padded ``[B, N, H]`` layout instead (:func:`dense_chain`, :class:`DenseChainEncoder`), over
 ``[B, N, N]`` parent and child adjacencies, padded slots zeroed: for ``conv="smp"`` through
-torch-geometric's ``DenseGraphConv`` (:class:`DenseChainConv`), for ``conv="gated"`` by batched
-products with the adjacencies (:class:`DenseGatedChainConv`). Its shapes are static (no
+torch-geometric's ``DenseGraphConv`` (:class:`DenseChainConv`), for ``conv="gated"`` by
+gathering each slot's parent and child (:func:`dense_neighbours`, :class:`DenseGatedChainConv`). Its shapes are static (no
 ``nonzero``), so ``torch.compile`` takes the whole update as one graph.
 """
 
@@ -281,28 +281,6 @@ def _node_features(
     return torch.cat((tokens[row, col], globals_[row], position[row, col]), dim=-1)
 
 
-def dense_chain(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The batch's chain adjacencies in the padded layout.
-
-    Args:
-        mask: ``[B, N]`` bool, True = real link.
-
-    Returns:
-        ``(down [B, N, N], up [B, N, N])`` float: ``down[b, i, j] = 1`` when real link ``j`` is
-        the parent of real link ``i`` (the previous real link of the row, even with padded slots
-        between them), so ``down @ h`` gives each link its parent's state; ``up`` is its
-        transpose (each link's child). Padded slots have no edges.
-    """
-    n = mask.shape[1]
-    slots = torch.arange(n, device=mask.device).expand_as(mask)  # [B, N]
-    last_real = torch.cummax(torch.where(mask, slots, -1), dim=1).values  # [B, N] <= i
-    parent = F.pad(last_real[:, :-1], (1, 0), value=-1)  # [B, N] last real slot < i
-    has_parent = mask & (parent >= 0)  # [B, N]
-    down = F.one_hot(parent.clamp(min=0), n).to(torch.get_default_dtype())  # [B, N, N]
-    down = down * has_parent.unsqueeze(-1)
-    return down, down.transpose(1, 2)
-
-
 def dense_neighbours(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Each slot's parent and child slot in the padded layout, as gather indices.
 
@@ -331,6 +309,24 @@ def _gather_slots(h: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
     found = (index >= 0).unsqueeze(-1)  # [B, N, 1]
     picked = torch.gather(h, 1, index.clamp(min=0).unsqueeze(-1).expand_as(h))  # [B, N, H]
     return torch.where(found, picked, picked.new_zeros(()))
+
+
+def dense_chain(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The batch's chain adjacencies in the padded layout.
+
+    Args:
+        mask: ``[B, N]`` bool, True = real link.
+
+    Returns:
+        ``(down [B, N, N], up [B, N, N])`` float: ``down[b, i, j] = 1`` when real link ``j`` is
+        the parent of real link ``i`` (the previous real link of the row, even with padded slots
+        between them), so ``down @ h`` gives each link its parent's state; ``up`` is its
+        transpose (each link's child). Padded slots have no edges.
+    """
+    parent, _ = dense_neighbours(mask)  # [B, N], -1 where none
+    down = F.one_hot(parent.clamp(min=0), mask.shape[1]).to(torch.get_default_dtype())  # [B, N, N]
+    down = down * (parent >= 0).unsqueeze(-1)
+    return down, down.transpose(1, 2)
 
 
 class DenseChainConv(nn.Module):

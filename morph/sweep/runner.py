@@ -127,8 +127,9 @@ def plan(
             record.note = "to resume" if resume else "to run"
             due = True
         if due and only is not None and spec.run_id not in only:
-            due, record.note = False, NOT_SELECTED
-        if due or record.note == NOT_SELECTED:
+            due = False  # left as on disk: pending, or failed (then not retried)
+            record.note = NOT_SELECTED if record.status == STATUS_PENDING else "failed earlier"
+        if due:
             record.status = STATUS_PENDING
         planned.append(PlannedRun(spec, record, due, resume))
     return planned

@@ -52,3 +52,13 @@ def test_cli_runs_the_selection_and_keeps_the_rest_in_the_index(
     assert len(invocations(tmp_path)) == 9
     assert main([str(yaml_path), "--root", str(root), "--where", "seed=9"]) == 2
     assert "matches no run" in capsys.readouterr().err
+
+
+def test_a_failed_run_outside_the_selection_stays_failed(tmp_path: Path) -> None:
+    yaml_path, root = fake_yaml(tmp_path, seeds="[0, 1]", fail_seeds="1"), tmp_path / "runs"
+    assert main([str(yaml_path), "--root", str(root), "--no-progress"]) == 1
+    where = ["--where", "seed=0", "--retry-failed", "--no-progress"]
+    assert main([str(yaml_path), "--root", str(root), *where]) == 0  # seed 0 was done already
+    seed1 = [r for r in read_index(root / "exp") if r.tags["seed"] == "1"]
+    assert {r.status for r in seed1} == {"failed", "pending"}  # (the skipped one never ran)
+    assert "failed earlier" in {r.note for r in seed1}
