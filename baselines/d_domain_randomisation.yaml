@@ -29,6 +29,22 @@ stages:
       - {name: dr, args: {envs: ["choice:env1/env2/env3/env4/env5"]}}
 sizes:
   full: {}
+  # The morph rows, CPU-sized, one core per run, resumable across sessions: the default recipe
+  # (morph2, morph/recipes.py) at each backbone's default preset, 100k arm-steps per agent (the
+  # default job's 2+4-link agent passes the paper's figures by 70-80k), evaluations every 10k
+  # steps on 50 episodes per environment, the final test on 200. The gru's rows are the paper
+  # experiment's morph rows; the other backbones make the backbone comparison's domain-
+  # randomisation cell (baselines/e_backbones.yaml). Select with --where, e.g. the randomised
+  # agents first: --where condition=dr --where backbone=gru. About 40 min per gru run on one
+  # core of a 2-core CPU (the nine-environment evaluations included).
+  cpu-morph:
+    args:
+      preset: default
+      recipe: morph2
+      total_steps: 100000
+    grid:
+      backbone: [gru, mlp, gnn, transformer]
+      seed: [0, 1, 2, 3, 4]
   smoke:
     args:
       preset: tiny
