@@ -38,6 +38,20 @@ stages:
         args: {finetune: full}
 sizes:
   full: {}
+  # The morph rows, CPU-sized, one core per run: the default recipe (morph2, morph/recipes.py)
+  # at the gru's default preset, 5 seeds; 60k arm-steps on the 3-link arm (morph2 first reads
+  # 90 % there at about 17.5k and 99-100 % at 60k) and 40k of fine-tuning or from-scratch training
+  # on the 4-link arm, evaluated every 5k steps for the curves. About 15 + 2 x 12 min per seed on
+  # one core of a 2-core CPU.
+  cpu-morph:
+    args:
+      preset: default
+      recipe: morph2
+    grid:
+      seed: [0, 1, 2, 3, 4]
+    stages:
+      pretrain: {args: {total_steps: 60000}}
+      finetune: {args: {total_steps: 40000, eval_every: 5000}}
   smoke:
     args:
       preset: tiny
