@@ -16,4 +16,10 @@ grid:
 sizes:
   full:
     args: {preset: default}
+  # Each experiment's own cpu-morph size (recipe morph2, each backbone at its default preset,
+  # CPU-sized step counts), for every backbone: the same runs, with the same ids, as the single
+  # YAMLs' cpu-morph sizes, so either command fills one root. 5 seeds; select cells and seeds
+  # with --where. The backbone comparison's other two cells are f_learning_env4.yaml (size
+  # morph) and h_extrapolation.yaml (size morph).
+  cpu-morph: {}
   smoke: {}
