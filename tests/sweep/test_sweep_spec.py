@@ -413,3 +413,22 @@ def test_the_matched_rows_have_the_grus_parameter_budget(size: str) -> None:
     gru_actor, gru_critic = counts("gru", [])
     assert abs(actor / gru_actor - 1) <= 0.2 and abs(critic / gru_critic - 1) <= 0.2
     assert abs((actor + 2 * critic) / (gru_actor + 2 * gru_critic) - 1) <= 0.2
+
+
+def test_the_cpu_morph_sizes_are_one_protocol_and_share_run_ids() -> None:
+    """Every paper experiment has the morph rows' size (recipe morph2, default preset, 200 final
+    episodes); the backbone composite's runs at that size are the single YAMLs' very runs."""
+    singles = ("a_transfer_2+4_to_3", "b_transfer_3_to_4", "c_sample_complexity")
+    singles += ("d_domain_randomisation",)
+    ids: set[str] = set()
+    for name in singles:
+        runs = load_sweep(BASELINES / f"{name}.yaml", size="cpu-morph").runs
+        assert {r.args["recipe"] for r in runs} == {"morph2"}, name
+        assert {r.args["preset"] for r in runs} == {"default"}, name
+        assert {r.args["final_eval_episodes"] for r in runs} == {"200"}, name
+        assert {r.args["seed"] for r in runs} == {str(s) for s in range(5)}, name
+        assert all(int(r.args["total_steps"]) <= 100_000 for r in runs), name
+        ids |= {r.run_id for r in runs if r.args["backbone"] == "gru"}
+    e = load_sweep(BASELINES / "e_backbones.yaml", size="cpu-morph")
+    assert {r.args["backbone"] for r in e.runs} == {"gru", "mlp", "gnn", "transformer"}
+    assert ids <= {r.run_id for r in e.runs}
