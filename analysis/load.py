@@ -174,6 +174,17 @@ def relative_to(path: object, base: Path) -> object:
         return path
 
 
+def _shown_init_from(init_from: object, root: Path, groups: _Groups) -> object:
+    """``init_from`` as a table shows it: relative to ``root`` where it lies under it; where it
+    names a run of ``root`` from another place (runs copied from the sweep's root, as
+    ``morph.sweep.collect`` does), that run's checkpoint under ``root``; else unchanged."""
+    shown = relative_to(init_from, root)
+    if shown != init_from or not isinstance(init_from, str):
+        return shown
+    source = groups.source_run(init_from)
+    return init_from if source is None else f"{source}/{PurePosixPath(init_from).name}"
+
+
 def _plain(value: object) -> Any:
     """``value`` as JSON would read it back (tuples become lists)."""
     return json.loads(json.dumps(value, sort_keys=True, default=str))
@@ -405,7 +416,7 @@ def load_runs(
         if not isinstance(tags, dict):
             tags = {}
         finished = (run_dir / DONE_FILE).exists()
-        init_from = relative_to(config.get("init_from"), root)
+        init_from = _shown_init_from(config.get("init_from"), root, groups)
         row: dict[str, Any] = {
             "run": run,
             "run_dir": str(run_dir),

@@ -257,10 +257,21 @@ def test_init_from_under_the_root_is_shown_relative(tmp_path: Path, make_run) ->
         seed=1,
         init_from="/elsewhere/ckpt.pt",
     )
+    # collected from the sweep's own root: the path names a run of this root from elsewhere
+    make_run(
+        root,
+        experiment="a",
+        stage="finetune",
+        condition="copied",
+        backbone="gru",
+        seed=2,
+        init_from="/sweep-root/a/pretrain/gru-train-4-s0/checkpoint.pt",
+    )
     runs = load_runs(root).runs
     shown = dict(zip(runs["condition"], runs["init_from"], strict=True))
     assert shown["p4"] == "a/pretrain/gru-train-4-s0/checkpoint.pt"
     assert shown["ext"] == "/elsewhere/ckpt.pt"
+    assert shown["copied"] == "a/pretrain/gru-train-4-s0/checkpoint.pt"
 
 
 def test_canonical_env_matches_a_spec_and_the_label_a_run_writes() -> None:
