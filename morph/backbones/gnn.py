@@ -18,7 +18,9 @@ sits; the critic appends the node's action. A linear layer with ReLU embeds them
   and a GRU cell updates its state from the pair. About twice the arithmetic per round.
 
 Information travels ``rounds`` links per forward pass; the goal is in every token, so each node
-sees it directly.
+sees it directly. ``rounds="auto"`` gives each arm of ``n`` links ``n - 1`` rounds, so that every
+link hears from every other, on any arm (the padded width sets how many rounds run; an arm's
+states stop changing after its own).
 
 Actor: an MLP head per node gives ``(mean, log_std)``, scattered back into ``[B, N]``. Critic,
 ``q_aggregate``: ``"mean"`` pools the node states per arm (``global_mean_pool``) and an MLP maps the
@@ -63,8 +65,12 @@ class GNNConfig:
 
     hidden: int = 64
     """Node state size (embedding, messages, GRU update, heads)."""
-    rounds: int = 3
-    """Rounds of message passing, all with the same weights."""
+    rounds: int | str = 3
+    """Rounds of message passing, all with the same weights; or ``"auto"``: as many rounds as each
+    arm needs for every link's state to reach every other link (``n - 1`` for an arm of ``n``
+    links, at least 1), so the receptive field spans any arm, including arms longer than any
+    trained on (an arm's states stop changing after its own rounds: the output does not depend on
+    the padding). Its time grows with the padded width. Needs ``shared_rounds``."""
     head_layers: int = 1
     """Hidden layers of the output MLPs (actor per node; critic on the pooled state or per node)."""
     q_aggregate: str = "mean"
@@ -99,7 +105,12 @@ class GNNConfig:
     ``critic_layer_norm=false``)."""
 
     def __post_init__(self) -> None:
-        check_positive(hidden=self.hidden, rounds=self.rounds)
+        check_positive(hidden=self.hidden)
+        if self.rounds != AUTO_ROUNDS:
+            if isinstance(self.rounds, bool) or not isinstance(self.rounds, int) or self.rounds < 1:
+                raise ValueError(
+                    f"rounds must be a positive int or {AUTO_ROUNDS!r}; got {self.rounds!r}"
+                )
         check_critic_norm(self)
         if isinstance(self.head_layers, bool) or not isinstance(self.head_layers, int):
             raise ValueError(f"head_layers must be an int >= 0; got {self.head_layers!r}")
@@ -109,11 +120,19 @@ class GNNConfig:
             raise ValueError(f"q_aggregate must be one of {Q_AGGREGATES}; got {self.q_aggregate!r}")
         if not isinstance(self.shared_rounds, bool):
             raise ValueError(f"shared_rounds must be a bool; got {self.shared_rounds!r}")
+        if self.rounds == AUTO_ROUNDS and not self.shared_rounds:
+            raise ValueError(
+                f"rounds={AUTO_ROUNDS!r} needs shared_rounds=true (the number of rounds, and so of "
+                "per-round layers, depends on the arm)"
+            )
         if self.conv not in CONVS:
             raise ValueError(f"conv must be one of {CONVS}; got {self.conv!r}")
         if self.graph not in GRAPH_MODES:
             raise ValueError(f"graph must be one of {GRAPH_MODES}; got {self.graph!r}")
 
+
+AUTO_ROUNDS = "auto"
+"""The :attr:`GNNConfig.rounds` value that spans each arm (``n - 1`` rounds for ``n`` links)."""
 
 CONVS: tuple[str, ...] = ("smp", "gated")
 """Accepted values of :attr:`GNNConfig.conv`."""
@@ -222,19 +241,36 @@ class GatedChainConv(MessagePassing):
         return torch.where((edge_dir == 0).unsqueeze(-1), down, up)
 
 
+def _fixed(rounds: int | str) -> int:
+    """``rounds`` as the number of per-round layers (``shared_rounds=false``)."""
+    if isinstance(rounds, bool) or not isinstance(rounds, int):
+        raise ValueError(f"a layer per round needs a fixed number of rounds; got {rounds!r}")
+    return rounds
+
+
 class _Rounds(nn.Module):
     """What both encoders share: their layer per round, one shared ``conv`` or the ``convs``."""
 
     conv: nn.Module | None
     convs: nn.ModuleList | None
-    rounds: int
+    rounds: int | str
 
-    def round_layers(self) -> list[nn.Module]:
-        """The layer of each round: the shared ``conv`` ``rounds`` times, or the ``convs``."""
+    def round_layers(self, width: int) -> list[nn.Module]:
+        """The layer of each round: the shared ``conv`` ``rounds`` times (``"auto"``: ``width - 1``
+        times, at least once, for a padded width of ``width`` links), or the ``convs``."""
         if self.convs is not None:
             return list(self.convs)
         assert self.conv is not None
-        return [self.conv] * self.rounds
+        rounds = max(width - 1, 1) if self.rounds == AUTO_ROUNDS else self.rounds
+        assert isinstance(rounds, int)
+        return [self.conv] * rounds
+
+    def arm_rounds(self, mask: torch.Tensor) -> torch.Tensor | None:
+        """``[B]`` rounds each arm takes under ``rounds="auto"`` (``n - 1``, at least 1); None
+        for a fixed number of rounds (every arm takes them all)."""
+        if self.rounds != AUTO_ROUNDS:
+            return None
+        return (mask.sum(dim=-1) - 1).clamp(min=1)  # [B]
 
 
 class ChainEncoder(_Rounds):
@@ -244,28 +280,37 @@ class ChainEncoder(_Rounds):
     Args:
         in_dim: node features.
         hidden: node state size.
-        rounds: rounds of message passing.
+        rounds: rounds of message passing, or ``"auto"`` (:attr:`GNNConfig.rounds`).
         conv: :data:`CONVS` entry.
         shared: one layer for every round (``conv``), or one per round (``convs``).
     """
 
     def __init__(
-        self, in_dim: int, hidden: int, rounds: int, conv: str = "smp", shared: bool = True
+        self, in_dim: int, hidden: int, rounds: int | str, conv: str = "smp", shared: bool = True
     ) -> None:
         super().__init__()
         self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
         layer = GatedChainConv if conv == "gated" else ChainConv
         self.conv = layer(hidden) if shared else None
-        self.convs = None if shared else nn.ModuleList(layer(hidden) for _ in range(rounds))
+        self.convs = None if shared else nn.ModuleList(layer(hidden) for _ in range(_fixed(rounds)))
         self.rounds = rounds
 
     def forward(
-        self, x: torch.Tensor, edge_index: torch.Tensor, edge_dir: torch.Tensor
+        self,
+        x: torch.Tensor,
+        edge_index: torch.Tensor,
+        edge_dir: torch.Tensor,
+        mask: torch.Tensor,
+        row: torch.Tensor,
     ) -> torch.Tensor:
-        """Node states ``[M, H]`` from node features ``x [M, in_dim]``."""
+        """Node states ``[M, H]`` from node features ``x [M, in_dim]`` of the real links of
+        ``mask [B, N]`` (node ``m`` in arm ``row[m]``)."""
         h = self.embed(x)  # [M, H]
-        for conv in self.round_layers():
-            h = conv(h, edge_index, edge_dir)  # [M, H]
+        per_arm = self.arm_rounds(mask)  # [B] or None
+        node_rounds = None if per_arm is None else per_arm[row].unsqueeze(-1)  # [M, 1]
+        for r, conv in enumerate(self.round_layers(mask.shape[1])):
+            new = conv(h, edge_index, edge_dir)  # [M, H]
+            h = new if node_rounds is None else torch.where(node_rounds > r, new, h)
         return h
 
 
@@ -398,27 +443,30 @@ class DenseChainEncoder(_Rounds):
     (``conv="smp"``) or :class:`DenseGatedChainConv` (``conv="gated"``)."""
 
     def __init__(
-        self, in_dim: int, hidden: int, rounds: int, conv: str = "smp", shared: bool = True
+        self, in_dim: int, hidden: int, rounds: int | str, conv: str = "smp", shared: bool = True
     ) -> None:
         super().__init__()
         self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
         self.gated = conv == "gated"
         layer = DenseGatedChainConv if self.gated else DenseChainConv
         self.conv = layer(hidden) if shared else None
-        self.convs = None if shared else nn.ModuleList(layer(hidden) for _ in range(rounds))
+        self.convs = None if shared else nn.ModuleList(layer(hidden) for _ in range(_fixed(rounds)))
         self.rounds = rounds
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Node states ``[B, N, H]`` (0 at padded slots) from features ``x [B, N, in_dim]``."""
         h = mask_links(self.embed(x), mask)  # [B, N, H]
+        per_arm = self.arm_rounds(mask)  # [B] or None
+        arm_rounds = None if per_arm is None else per_arm[:, None, None]  # [B, 1, 1]
         if self.gated:
             parent, child = dense_neighbours(mask)  # [B, N] each
-            for conv in self.round_layers():
-                h = conv(h, parent, child, mask)
-            return h
-        down, up = dense_chain(mask)
-        for conv in self.round_layers():
-            h = conv(h, down.to(h.dtype), up.to(h.dtype), mask)
+            args: tuple[torch.Tensor, ...] = (parent, child, mask)
+        else:
+            down, up = dense_chain(mask)
+            args = (down.to(h.dtype), up.to(h.dtype), mask)
+        for r, conv in enumerate(self.round_layers(mask.shape[1])):
+            new = conv(h, *args)  # [B, N, H]
+            h = new if arm_rounds is None else torch.where(arm_rounds > r, new, h)
         return h
 
 
@@ -466,7 +514,8 @@ class GNNActor(nn.Module):
             out = mask_links(self.head(h), mask)  # [B, N, 2]
             return out[..., 0], out[..., 1]
         row, col, edge_index, edge_dir = chain_graph(mask)
-        h = self.trunk(_node_features(tokens, mask, globals_, row, col), edge_index, edge_dir)
+        x = _node_features(tokens, mask, globals_, row, col)  # [M, F + G + 2]
+        h = self.trunk(x, edge_index, edge_dir, mask, row)  # [M, H]
         out = self.head(h)  # [M, 2]
         dense = out.new_zeros(*mask.shape, 2).index_put((row, col), out)  # [B, N, 2]
         return dense[..., 0], dense[..., 1]
@@ -522,7 +571,7 @@ class GNNCritic(nn.Module):
             (_node_features(tokens, mask, globals_, row, col), actions[row, col].unsqueeze(-1)),
             dim=-1,
         )  # [M, F + G + 2 + 1]
-        h = self.trunk(x, edge_index, edge_dir)  # [M, H]
+        h = self.trunk(x, edge_index, edge_dir, mask, row)  # [M, H]
         b = mask.shape[0]
         if self.q_aggregate == "mean":
             return self.head(global_mean_pool(h, row, size=b)).squeeze(-1)  # [B]

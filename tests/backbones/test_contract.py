@@ -40,6 +40,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gnn-gated-unshared": ("gnn", {"conv": "gated", "shared_rounds": False}),
     "gnn-dense-unshared": ("gnn", {"graph": "dense", "shared_rounds": False}),
     "gnn-dense": ("gnn", {"graph": "dense"}),
+    "gnn-auto-rounds": ("gnn", {"rounds": "auto"}),
+    "gnn-dense-gated-auto-rounds": ("gnn", {"graph": "dense", "conv": "gated", "rounds": "auto"}),
     "gnn-dense-sum": ("gnn", {"graph": "dense", "q_aggregate": "sum"}),
     "gnn-dense-gated": ("gnn", {"graph": "dense", "conv": "gated"}),
     "gnn-dense-gated-sum": ("gnn", {"graph": "dense", "conv": "gated", "q_aggregate": "sum"}),

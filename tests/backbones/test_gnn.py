@@ -73,6 +73,41 @@ def test_information_travels_one_link_per_round(rounds: int, conv: str, graph: s
     assert (reach[rounds + 1 :] == 0).all()
 
 
+@pytest.mark.parametrize(("conv", "graph"), [(c, g) for c in ("smp", "gated") for g in GRAPH_MODES])
+def test_auto_rounds_span_each_arm(conv: str, graph: str) -> None:
+    """``rounds="auto"``: the base link of an n-link arm sees every link of its arm (n - 1
+    rounds), whatever the padded width, and computes what ``rounds=n-1`` computes for that arm."""
+    tiny = GNNBackbone.presets["tiny"]
+    auto = dataclasses.replace(tiny, rounds="auto", conv=conv, graph=graph)
+    torch.manual_seed(0)
+    actor = GNNBackbone.build_actor(make_spec(7), auto).double()
+    batch = make_batch([6, 3, 1], 7, seed=1)
+    tokens = batch.tokens.clone().requires_grad_(True)
+    mean, _ = actor(tokens, batch.mask, batch.globals_)
+    mean[0, 0].backward()
+    assert tokens.grad is not None
+    reach = tokens.grad[0].abs().sum(dim=-1)  # [N]
+    assert (reach[:6] > 0).all()
+    for n in (6, 3, 1):  # each arm alone at a fixed rounds = max(n - 1, 1)
+        fixed = GNNBackbone.build_actor(
+            make_spec(7), dataclasses.replace(auto, rounds=max(n - 1, 1))
+        ).double()
+        fixed.load_state_dict(actor.state_dict())
+        arm = [6, 3, 1].index(n)
+        one = make_batch([6, 3, 1], 7, seed=1)
+        got = actor(one.tokens[arm : arm + 1, :n], one.mask[arm : arm + 1, :n],
+                    one.globals_[arm : arm + 1])[0]  # fmt: skip
+        want = fixed(one.tokens[arm : arm + 1, :n], one.mask[arm : arm + 1, :n],
+                     one.globals_[arm : arm + 1])[0]  # fmt: skip
+        torch.testing.assert_close(got, want)
+        torch.testing.assert_close(mean[arm : arm + 1, :n].detach(), want.detach())
+
+
+def test_auto_rounds_need_shared_rounds() -> None:
+    with pytest.raises(ValueError, match="rounds='auto' needs shared_rounds=true"):
+        GNNConfig(rounds="auto", shared_rounds=False)
+
+
 def test_messages_depend_on_direction() -> None:
     """Mirroring an arm's chain (swap parent and child roles) changes the node states."""
     torch.manual_seed(3)
@@ -114,7 +149,7 @@ def test_q_aggregate(q_aggregate: str) -> None:
         ),
         dim=-1,
     )
-    h = critic.trunk(x, edge_index, edge_dir)  # [M, H]
+    h = critic.trunk(x, edge_index, edge_dir, batch.mask, row)  # [M, H]
     arms = [h[row == b] for b in range(2)]
     if q_aggregate == "mean":
         expected = torch.stack([critic.head(a.mean(0)).squeeze(-1) for a in arms])
@@ -127,7 +162,8 @@ def test_q_aggregate(q_aggregate: str) -> None:
     ("overrides", "message"),
     [
         ({"hidden": 0}, "hidden must be a positive int"),
-        ({"rounds": 0}, "rounds must be a positive int"),
+        ({"rounds": 0}, "rounds must be a positive int or 'auto'"),
+        ({"rounds": "all"}, "rounds must be a positive int or 'auto'"),
         ({"head_layers": -1}, "head_layers must be an int >= 0"),
         ({"q_aggregate": "max"}, "q_aggregate must be one of"),
         ({"conv": "gat"}, r"conv must be one of \('smp', 'gated'\)"),
