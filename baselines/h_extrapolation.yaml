@@ -39,6 +39,15 @@ sizes:
   morph:
     grid: {seed: [0, 1, 2]}
     stages: {train: {args: {total_steps: 100000}}}
+  # The gnn whose rounds span each arm (backbone.rounds=auto: n - 1 rounds for n links, the
+  # same weights), against the default preset's fixed 3 rounds, which cannot carry a link's
+  # state across the 5- and 6-link test arms. The same runs as size morph otherwise (the analysis
+  # keeps them apart by their networks).
+  morph-gnn-auto-rounds:
+    args:
+      set: {backbone.rounds: auto}
+    grid: {backbone: [gnn], seed: [0, 1, 2]}
+    stages: {train: {args: {total_steps: 100000}}}
   smoke:
     args:
       preset: tiny
