@@ -176,13 +176,14 @@ def relative_to(path: object, base: Path) -> object:
 
 def _shown_init_from(init_from: object, root: Path, groups: _Groups) -> object:
     """``init_from`` as a table shows it: relative to ``root`` where it lies under it; where it
-    names a run of ``root`` from another place (runs copied from the sweep's root, as
-    ``morph.sweep.collect`` does), that run's checkpoint under ``root``; else unchanged."""
+    names a run of ``root`` from another place (runs copied out of the sweep's root, as
+    ``morph.sweep.collect`` does, without their checkpoints), that run's directory under
+    ``root``; else unchanged."""
     shown = relative_to(init_from, root)
     if shown != init_from or not isinstance(init_from, str):
         return shown
     source = groups.source_run(init_from)
-    return init_from if source is None else f"{source}/{PurePosixPath(init_from).name}"
+    return init_from if source is None else source
 
 
 def _plain(value: object) -> Any:
@@ -292,11 +293,12 @@ class _Groups:
         found = self._resolved.get(self._resolve(parent))
         if found is not None:
             return found
-        tail = PurePosixPath(parent.as_posix())
-        for run in self.configs:  # a relative path written from another working directory
-            if run != "." and (tail.as_posix() == run or tail.as_posix().endswith("/" + run)):
-                return run
-        return None
+        tail = PurePosixPath(parent.as_posix()).as_posix()
+        # a path written from another working directory or root: the longest run path it ends in
+        matches = [
+            run for run in self.configs if run != "." and (tail == run or tail.endswith("/" + run))
+        ]
+        return max(matches, key=len, default=None)
 
     def key(self, run: str, _seen: tuple[str, ...] = ()) -> dict[str, Any]:
         if run not in self.keys:

@@ -19,8 +19,8 @@ sits; the critic appends the node's action. A linear layer with ReLU embeds them
 
 Information travels ``rounds`` links per forward pass; the goal is in every token, so each node
 sees it directly. ``rounds="auto"`` gives each arm of ``n`` links ``n - 1`` rounds, so that every
-link hears from every other, on any arm (the padded width sets how many rounds run; an arm's
-states stop changing after its own).
+link hears from every other, on any arm (the batch's longest arm sets how many rounds run, the
+padded width under ``graph="dense"``; an arm's states stop changing after its own).
 
 Actor: an MLP head per node gives ``(mean, log_std)``, scattered back into ``[B, N]``. Critic,
 ``q_aggregate``: ``"mean"`` pools the node states per arm (``global_mean_pool``) and an MLP maps the
@@ -39,7 +39,7 @@ gathering each slot's parent and child (:func:`dense_neighbours`, :class:`DenseG
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import torch
 import torch.nn.functional as F
@@ -65,12 +65,13 @@ class GNNConfig:
 
     hidden: int = 64
     """Node state size (embedding, messages, GRU update, heads)."""
-    rounds: int | str = 3
+    rounds: int | Literal["auto"] = 3
     """Rounds of message passing, all with the same weights; or ``"auto"``: as many rounds as each
     arm needs for every link's state to reach every other link (``n - 1`` for an arm of ``n``
     links, at least 1), so the receptive field spans any arm, including arms longer than any
     trained on (an arm's states stop changing after its own rounds: the output does not depend on
-    the padding). Its time grows with the padded width. Needs ``shared_rounds``."""
+    the padding). Its time grows with the batch's longest arm (with the padded width under
+    ``graph="dense"``, whose shapes stay static). Needs ``shared_rounds``."""
     head_layers: int = 1
     """Hidden layers of the output MLPs (actor per node; critic on the pooled state or per node)."""
     q_aggregate: str = "mean"
@@ -241,7 +242,7 @@ class GatedChainConv(MessagePassing):
         return torch.where((edge_dir == 0).unsqueeze(-1), down, up)
 
 
-def _fixed(rounds: int | str) -> int:
+def _fixed(rounds: int | Literal["auto"]) -> int:
     """``rounds`` as the number of per-round layers (``shared_rounds=false``)."""
     if isinstance(rounds, bool) or not isinstance(rounds, int):
         raise ValueError(f"a layer per round needs a fixed number of rounds; got {rounds!r}")
@@ -253,11 +254,11 @@ class _Rounds(nn.Module):
 
     conv: nn.Module | None
     convs: nn.ModuleList | None
-    rounds: int | str
+    rounds: int | Literal["auto"]
 
     def round_layers(self, width: int) -> list[nn.Module]:
         """The layer of each round: the shared ``conv`` ``rounds`` times (``"auto"``: ``width - 1``
-        times, at least once, for a padded width of ``width`` links), or the ``convs``."""
+        times, at least once, for arms of up to ``width`` links), or the ``convs``."""
         if self.convs is not None:
             return list(self.convs)
         assert self.conv is not None
@@ -286,7 +287,12 @@ class ChainEncoder(_Rounds):
     """
 
     def __init__(
-        self, in_dim: int, hidden: int, rounds: int | str, conv: str = "smp", shared: bool = True
+        self,
+        in_dim: int,
+        hidden: int,
+        rounds: int | Literal["auto"],
+        conv: str = "smp",
+        shared: bool = True,
     ) -> None:
         super().__init__()
         self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
@@ -308,7 +314,10 @@ class ChainEncoder(_Rounds):
         h = self.embed(x)  # [M, H]
         per_arm = self.arm_rounds(mask)  # [B] or None
         node_rounds = None if per_arm is None else per_arm[row].unsqueeze(-1)  # [M, 1]
-        for r, conv in enumerate(self.round_layers(mask.shape[1])):
+        # The longest arm's rounds, not the padded width's: the graph's nonzero has synchronised
+        # already, and padding for test arms longer than any trained on costs nothing here.
+        width = 1 if per_arm is None or per_arm.numel() == 0 else int(per_arm.max()) + 1
+        for r, conv in enumerate(self.round_layers(width)):
             new = conv(h, edge_index, edge_dir)  # [M, H]
             h = new if node_rounds is None else torch.where(node_rounds > r, new, h)
         return h
@@ -443,7 +452,12 @@ class DenseChainEncoder(_Rounds):
     (``conv="smp"``) or :class:`DenseGatedChainConv` (``conv="gated"``)."""
 
     def __init__(
-        self, in_dim: int, hidden: int, rounds: int | str, conv: str = "smp", shared: bool = True
+        self,
+        in_dim: int,
+        hidden: int,
+        rounds: int | Literal["auto"],
+        conv: str = "smp",
+        shared: bool = True,
     ) -> None:
         super().__init__()
         self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())

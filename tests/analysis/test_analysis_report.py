@@ -267,11 +267,22 @@ def test_init_from_under_the_root_is_shown_relative(tmp_path: Path, make_run) ->
         seed=2,
         init_from="/sweep-root/a/pretrain/gru-train-4-s0/checkpoint.pt",
     )
+    # a run of the same name under another experiment is not this root's run
+    make_run(
+        root,
+        experiment="a",
+        stage="finetune",
+        condition="other-experiment",
+        backbone="gru",
+        seed=3,
+        init_from="/sweep-root/b/pretrain/gru-train-4-s0/checkpoint.pt",
+    )
     runs = load_runs(root).runs
     shown = dict(zip(runs["condition"], runs["init_from"], strict=True))
     assert shown["p4"] == "a/pretrain/gru-train-4-s0/checkpoint.pt"
     assert shown["ext"] == "/elsewhere/ckpt.pt"
-    assert shown["copied"] == "a/pretrain/gru-train-4-s0/checkpoint.pt"
+    assert shown["other-experiment"] == "/sweep-root/b/pretrain/gru-train-4-s0/checkpoint.pt"
+    assert shown["copied"] == "a/pretrain/gru-train-4-s0"
 
 
 def test_canonical_env_matches_a_spec_and_the_label_a_run_writes() -> None:

@@ -76,7 +76,8 @@ def test_information_travels_one_link_per_round(rounds: int, conv: str, graph: s
 @pytest.mark.parametrize(("conv", "graph"), [(c, g) for c in ("smp", "gated") for g in GRAPH_MODES])
 def test_auto_rounds_span_each_arm(conv: str, graph: str) -> None:
     """``rounds="auto"``: the base link of an n-link arm sees every link of its arm (n - 1
-    rounds), whatever the padded width, and computes what ``rounds=n-1`` computes for that arm."""
+    rounds); in a batch with longer arms (more rounds run) each arm computes what ``rounds=n-1``
+    computes for it alone, actor and critic."""
     tiny = GNNBackbone.presets["tiny"]
     auto = dataclasses.replace(tiny, rounds="auto", conv=conv, graph=graph)
     torch.manual_seed(0)
@@ -99,8 +100,19 @@ def test_auto_rounds_span_each_arm(conv: str, graph: str) -> None:
                     one.globals_[arm : arm + 1])[0]  # fmt: skip
         want = fixed(one.tokens[arm : arm + 1, :n], one.mask[arm : arm + 1, :n],
                      one.globals_[arm : arm + 1])[0]  # fmt: skip
-        torch.testing.assert_close(got, want)
-        torch.testing.assert_close(mean[arm : arm + 1, :n].detach(), want.detach())
+        torch.testing.assert_close(got, want)  # alone, both run max(n - 1, 1) rounds
+        torch.testing.assert_close(mean[arm : arm + 1, :n].detach(), want.detach())  # batched
+    critic_auto = GNNBackbone.build_critic(make_spec(7), auto).double()
+    q = critic_auto(batch.tokens, batch.mask, batch.globals_, batch.actions)  # [3]
+    for arm, n in enumerate((6, 3, 1)):
+        critic = GNNBackbone.build_critic(
+            make_spec(7), dataclasses.replace(auto, rounds=max(n - 1, 1))
+        ).double()
+        critic.load_state_dict(critic_auto.state_dict())
+        sl = slice(arm, arm + 1)
+        want_q = critic(batch.tokens[sl, :n], batch.mask[sl, :n], batch.globals_[sl],
+                        batch.actions[sl, :n])  # fmt: skip
+        torch.testing.assert_close(q[sl], want_q)
 
 
 def test_auto_rounds_need_shared_rounds() -> None:

@@ -428,7 +428,7 @@ def test_the_cpu_morph_sizes_are_one_protocol_and_share_run_ids() -> None:
         assert {r.args["final_eval_episodes"] for r in runs} == {"200"}, name
         assert {r.args["seed"] for r in runs} == {str(s) for s in range(5)}, name
         assert all(int(r.args["total_steps"]) <= 100_000 for r in runs), name
-        ids |= {r.run_id for r in runs if r.args["backbone"] == "gru"}
+        ids |= {r.run_id for r in runs}
     e = load_sweep(BASELINES / "e_backbones.yaml", size="cpu-morph")
     assert {r.args["backbone"] for r in e.runs} == {"gru", "mlp", "gnn", "transformer"}
     assert ids <= {r.run_id for r in e.runs}
