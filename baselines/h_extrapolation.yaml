@@ -42,7 +42,8 @@ sizes:
   # The gnn whose rounds span each arm (backbone.rounds=auto: n - 1 rounds for n links, the
   # same weights), against the default preset's fixed 3 rounds, which cannot carry a link's
   # state across the 5- and 6-link test arms. The same runs as size morph otherwise (the analysis
-  # keeps them apart by their networks).
+  # keeps them apart by their networks); training costs what the default gnn's does (its arms
+  # have at most 4 links: 3 rounds), about 70 min per run.
   morph-gnn-auto-rounds:
     args:
       set: {backbone.rounds: auto}
