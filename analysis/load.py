@@ -383,14 +383,15 @@ def load_runs(
     root: str | Path,
     *,
     include_unfinished: bool = False,
-    where: Mapping[str, str] | None = None,
+    where: Mapping[str, str | Sequence[str]] | None = None,
 ) -> RunTable:
     """Walk ``root`` for run directories and read them.
 
     Args:
         root: the run root (e.g. a sweep's ``--root``).
         include_unfinished: also keep runs without ``done.json`` (partial curves, no eval.csv).
-        where: keep only runs whose tag (or identity column) ``key`` equals ``value``.
+        where: keep only runs whose tag (or identity column) ``key`` equals ``value``, for every
+            key; a sequence of values accepts any of them (``morph.sweep --where``'s rule).
 
     Raises:
         FileNotFoundError: if ``root`` is not a directory.
@@ -398,6 +399,9 @@ def load_runs(
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"runs directory {root} does not exist")
+    accepted = {
+        k: {str(v)} if isinstance(v, str) else {str(x) for x in v} for k, v in (where or {}).items()
+    }
     notes: list[str] = []
     configs: dict[str, dict[str, Any]] = {}
     for config_path in sorted(root.rglob(CONFIG_FILE)):
@@ -440,7 +444,7 @@ def load_runs(
             "group": group_id(groups.key(run)),
             "finished": finished,
         }
-        if where and any(str(tags.get(k, row.get(k))) != str(v) for k, v in where.items()):
+        if any(str(tags.get(k, row.get(k))) not in vs for k, vs in accepted.items()):
             filtered += 1
             continue
         if not finished and not include_unfinished:
@@ -483,7 +487,10 @@ def load_runs(
             f"left out {unfinished} unfinished run(s) (no {DONE_FILE}); see --include-unfinished"
         )
     if filtered:
-        notes.append(f"left out {filtered} run(s) not matching {dict(where or {})}")
+        accepted_shown: dict[str, object] = {
+            k: sorted(vs) if len(vs) > 1 else next(iter(vs)) for k, vs in accepted.items()
+        }
+        notes.append(f"left out {filtered} run(s) not matching {accepted_shown}")
     if not rows:
         notes.append(f"no finished runs under {root}")
     runs = pd.DataFrame(rows, columns=list(RUN_COLUMNS))

@@ -79,7 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="keep runs with this tag (repeatable), e.g. size=full (default: every run)",
+        help="keep runs with this tag, e.g. size=full; repeatable: every key must match, and a "
+        "key given again accepts either value, as with morph.sweep --where (default: every run)",
     )
     p.add_argument(
         "--include-unfinished", action="store_true", help="also read runs without done.json"
@@ -92,14 +93,15 @@ def _safe_stem(stem: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.+=-]+", "-", stem).strip("-")
 
 
-def _kv(items: Sequence[str]) -> dict[str, str]:
-    out = {}
+def _kv(items: Sequence[str]) -> dict[str, str | tuple[str, ...]]:
+    """``KEY=VALUE`` items as ``{KEY: VALUE}``, or ``{KEY: (VALUE, ...)}`` for a repeated key."""
+    out: dict[str, tuple[str, ...]] = {}
     for item in items:
         key, eq, value = item.partition("=")
         if not eq or not key:
             raise ValueError(f"--where expects KEY=VALUE; got {item!r}")
-        out[key] = value
-    return out
+        out[key] = (*out.get(key, ()), value)
+    return {k: v[0] if len(v) == 1 else v for k, v in out.items()}
 
 
 class _Report:

@@ -189,3 +189,26 @@ def test_model_label_names_preset_and_recipe() -> None:
     assert model_label("gru", "paper", "paper") == "gru[paper]"
     assert model_label("gnn", "default", "morph") == "gnn+morph"
     assert model_label("mlp", "tiny", "morph") == "mlp[tiny]+morph"
+
+
+def test_where_accepts_any_value_given_for_a_key_and_every_key(tmp_path: Path, make_run) -> None:
+    """``--where`` as ``morph.sweep`` reads it: a key given twice accepts either value; different
+    keys must all match."""
+    for experiment, backbone in (("a", "gru"), ("a", "mlp"), ("f", "gru"), ("d", "gru")):
+        make_run(
+            tmp_path,
+            experiment=experiment,
+            stage="train",
+            condition="c",
+            backbone=backbone,
+            seed=0,
+            evals={"env1": 0.5},
+        )
+    both = load_runs(tmp_path, where={"experiment": ("a", "f"), "backbone": "gru"}).runs
+    assert sorted(both["experiment"]) == ["a", "f"]
+    assert set(both["backbone"]) == {"gru"}
+    assert len(load_runs(tmp_path, where={"experiment": "a"}).runs) == 2
+    out = tmp_path / "report"
+    argv = [str(tmp_path), "--out", str(out), "--reps", "5"]
+    assert main([*argv, "--where", "experiment=a", "--where", "experiment=d"]) == 0
+    assert set(pd.read_csv(out / "runs.csv")["experiment"]) == {"a", "d"}
