@@ -38,6 +38,7 @@ gathering each slot's parent and child (:func:`dense_neighbours`, :class:`DenseG
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar, Literal
 
@@ -250,11 +251,24 @@ def _fixed(rounds: int | Literal["auto"]) -> int:
 
 
 class _Rounds(nn.Module):
-    """What both encoders share: their layer per round, one shared ``conv`` or the ``convs``."""
+    """What both encoders share: the node embedding, and their layer per round, one shared
+    ``conv`` or the ``convs`` (``layer(hidden)`` each)."""
 
-    conv: nn.Module | None
-    convs: nn.ModuleList | None
-    rounds: int | Literal["auto"]
+    def __init__(
+        self,
+        in_dim: int,
+        hidden: int,
+        rounds: int | Literal["auto"],
+        layer: Callable[[int], nn.Module],
+        shared: bool,
+    ) -> None:
+        super().__init__()
+        self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
+        self.conv: nn.Module | None = layer(hidden) if shared else None
+        self.convs: nn.ModuleList | None = (
+            None if shared else nn.ModuleList(layer(hidden) for _ in range(_fixed(rounds)))
+        )
+        self.rounds = rounds
 
     def round_layers(self, width: int) -> list[nn.Module]:
         """The layer of each round: the shared ``conv`` ``rounds`` times (``"auto"``: ``width - 1``
@@ -294,12 +308,9 @@ class ChainEncoder(_Rounds):
         conv: str = "smp",
         shared: bool = True,
     ) -> None:
-        super().__init__()
-        self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
-        layer = GatedChainConv if conv == "gated" else ChainConv
-        self.conv = layer(hidden) if shared else None
-        self.convs = None if shared else nn.ModuleList(layer(hidden) for _ in range(_fixed(rounds)))
-        self.rounds = rounds
+        super().__init__(
+            in_dim, hidden, rounds, GatedChainConv if conv == "gated" else ChainConv, shared
+        )
 
     def forward(
         self,
@@ -459,13 +470,10 @@ class DenseChainEncoder(_Rounds):
         conv: str = "smp",
         shared: bool = True,
     ) -> None:
-        super().__init__()
-        self.embed = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU())
-        self.gated = conv == "gated"
-        layer = DenseGatedChainConv if self.gated else DenseChainConv
-        self.conv = layer(hidden) if shared else None
-        self.convs = None if shared else nn.ModuleList(layer(hidden) for _ in range(_fixed(rounds)))
-        self.rounds = rounds
+        gated = conv == "gated"
+        layer = DenseGatedChainConv if gated else DenseChainConv
+        super().__init__(in_dim, hidden, rounds, layer, shared)
+        self.gated = gated
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Node states ``[B, N, H]`` (0 at padded slots) from features ``x [B, N, in_dim]``."""
