@@ -270,15 +270,13 @@ class _Rounds(nn.Module):
         )
         self.rounds = rounds
 
-    def round_layers(self, width: int) -> list[nn.Module]:
-        """The layer of each round: the shared ``conv`` ``rounds`` times (``"auto"``: ``width - 1``
-        times, at least once, for arms of up to ``width`` links), or the ``convs``."""
+    def round_layers(self, auto: int) -> list[nn.Module]:
+        """The layer of each round: the shared ``conv`` ``rounds`` times (``auto`` times under
+        ``rounds="auto"``), or the ``convs``."""
         if self.convs is not None:
             return list(self.convs)
         assert self.conv is not None
-        rounds = max(width - 1, 1) if self.rounds == AUTO_ROUNDS else self.rounds
-        assert isinstance(rounds, int)
-        return [self.conv] * rounds
+        return [self.conv] * (auto if self.rounds == AUTO_ROUNDS else _fixed(self.rounds))
 
     def arm_rounds(self, mask: torch.Tensor) -> torch.Tensor | None:
         """``[B]`` rounds each arm takes under ``rounds="auto"`` (``n - 1``, at least 1); None
@@ -327,8 +325,8 @@ class ChainEncoder(_Rounds):
         node_rounds = None if per_arm is None else per_arm[row].unsqueeze(-1)  # [M, 1]
         # The longest arm's rounds, not the padded width's: the graph's nonzero has synchronised
         # already, and padding for test arms longer than any trained on costs nothing here.
-        width = 1 if per_arm is None or per_arm.numel() == 0 else int(per_arm.max()) + 1
-        for r, conv in enumerate(self.round_layers(width)):
+        longest = 1 if per_arm is None or per_arm.numel() == 0 else int(per_arm.max())
+        for r, conv in enumerate(self.round_layers(longest)):
             new = conv(h, edge_index, edge_dir)  # [M, H]
             h = new if node_rounds is None else torch.where(node_rounds > r, new, h)
         return h
@@ -486,7 +484,7 @@ class DenseChainEncoder(_Rounds):
         else:
             down, up = dense_chain(mask)
             args = (down.to(h.dtype), up.to(h.dtype), mask)
-        for r, conv in enumerate(self.round_layers(mask.shape[1])):
+        for r, conv in enumerate(self.round_layers(max(mask.shape[1] - 1, 1))):
             new = conv(h, *args)  # [B, N, H]
             h = new if arm_rounds is None else torch.where(arm_rounds > r, new, h)
         return h

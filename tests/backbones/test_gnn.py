@@ -95,11 +95,9 @@ def test_auto_rounds_span_each_arm(conv: str, graph: str) -> None:
         ).double()
         fixed.load_state_dict(actor.state_dict())
         arm = [6, 3, 1].index(n)
-        one = make_batch([6, 3, 1], 7, seed=1)
-        got = actor(one.tokens[arm : arm + 1, :n], one.mask[arm : arm + 1, :n],
-                    one.globals_[arm : arm + 1])[0]  # fmt: skip
-        want = fixed(one.tokens[arm : arm + 1, :n], one.mask[arm : arm + 1, :n],
-                     one.globals_[arm : arm + 1])[0]  # fmt: skip
+        alone = (batch.tokens[arm : arm + 1, :n], batch.mask[arm : arm + 1, :n],
+                 batch.globals_[arm : arm + 1])  # fmt: skip
+        got, want = actor(*alone)[0], fixed(*alone)[0]
         torch.testing.assert_close(got, want)  # alone, both run max(n - 1, 1) rounds
         torch.testing.assert_close(mean[arm : arm + 1, :n].detach(), want.detach())  # batched
     critic_auto = GNNBackbone.build_critic(make_spec(7), auto).double()
