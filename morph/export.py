@@ -48,12 +48,15 @@ Policy = Callable[[VecObs | np.ndarray], np.ndarray]
 
 def policy_payload(ckpt: dict[str, Any], source: str) -> dict[str, Any]:
     """The policy file's content, from a loaded training checkpoint."""
+    from morph.sac.state import saved_token_units
+
     agent = ckpt["agent"]
     return {
         "kind": POLICY_FORMAT,
         "backbone": agent["backbone"],
         "backbone_config": agent["backbone_config"],
         "spec": agent["spec"],
+        "token_units": saved_token_units(agent),
         "actor": {k: v.detach().cpu().clone() for k, v in agent["actor"].items()},
         "source": {
             "checkpoint": source,
@@ -156,12 +159,14 @@ def policy_from_payload(
     from morph.backbones import get_backbone
     from morph.backbones.base import BackboneSpec
     from morph.sac.distributions import deterministic_action
+    from morph.sac.units import apply_token_units
 
     backbone = get_backbone(data["backbone"])
     config_cls = type(backbone.presets["default"])
     names = {f.name for f in dataclasses.fields(config_cls)}
     config = config_cls(**{k: v for k, v in data["backbone_config"].items() if k in names})
     actor = backbone.build_actor(BackboneSpec(**data["spec"]), config)
+    apply_token_units(actor, data.get("token_units", "metres"))  # files before the field: metres
     actor.load_state_dict(data["actor"])
     actor.to(device).eval()
 

@@ -10,7 +10,8 @@
 * :mod:`morph.sac.agent`: :class:`SACAgent` (acting, the update's orchestration, state);
 * :mod:`morph.sac.state`: saving and restoring an agent, compatibility, upgrades of old states;
 * :mod:`morph.sac.stats`: what one update measured (:class:`UpdateStats`);
-* :mod:`morph.sac.precision`: the scoped float32 matmul precision.
+* :mod:`morph.sac.precision`: the scoped float32 matmul precision;
+* :mod:`morph.sac.units`: the units the networks read link tokens in (``token_units``).
 
 Measuring code is not part of the core: the agent labels its update's sections through
 :mod:`morph.hooks`, and ``python -m morph.bench update`` (:mod:`morph.bench.update`) times an

@@ -73,7 +73,7 @@ class SACAgent:
         self.device = torch.device(device)
         init_seed, sample_seed = networks.derive_seeds(seed)
         self.nets: Networks = networks.build_networks(
-            self.backbone, spec, self.backbone_config, self.device, init_seed
+            self.backbone, spec, self.backbone_config, self.device, init_seed, config.token_units
         )
         self.generator = torch.Generator(device=self.device)
         """Source of every policy sample the agent draws (acting and updating)."""

@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any, Literal
 
 from morph.backbones.base import LOG_STD_BOUNDS
+from morph.sac.units import TOKEN_UNITS
 
 AlphaMode = Literal["auto-shared", "auto-per-group", "fixed"]
 ALPHA_MODES: tuple[str, ...] = ("auto-shared", "auto-per-group", "fixed")
@@ -30,6 +31,8 @@ CRITIC_MODES: tuple[str, ...] = ("polyak", "crossq")
 HerStrategy = Literal["future", "window"]
 HER_STRATEGIES: tuple[str, ...] = ("future", "window")
 """Accepted values of :attr:`SACConfig.her_strategy` (the goals of :mod:`morph.her`)."""
+
+TokenUnits = Literal["metres", "reach"]
 
 MatmulPrecision = Literal["highest", "high", "medium"]
 MATMUL_PRECISIONS: tuple[str, ...] = ("highest", "high", "medium")
@@ -148,6 +151,12 @@ class SACConfig:
     an arm that jitters in one place a relabelled success whenever the jitter fits in the goal
     square. Only read when ``her_future_k > 0``."""
 
+    token_units: TokenUnits = "metres"
+    """The units the networks read link tokens in (:mod:`morph.sac.units`): ``"metres"``, as the
+    env gives them, or ``"reach"``, every token divided by its arm's reach (computed from the
+    tokens), so that arms which differ only in scale look the same to the agent. Applies to
+    every backbone, to acting and to the policy files exported from the run."""
+
     compile: bool = False
     """Compile the update's two loss computations (critic, actor) with ``torch.compile`` at the
     first update, which then also pays for the compilation (far longer with an empty inductor
@@ -220,6 +229,8 @@ class SACConfig:
             raise ValueError(
                 f"matmul_precision must be one of {MATMUL_PRECISIONS}; got {self.matmul_precision!r}"
             )
+        if self.token_units not in TOKEN_UNITS:
+            raise ValueError(f"token_units must be one of {TOKEN_UNITS}; got {self.token_units!r}")
         for name in ("compile", "backup_entropy"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool; got {getattr(self, name)!r}")

@@ -27,6 +27,7 @@ import torch
 from torch import nn
 
 from morph.backbones.base import Backbone, BackboneSpec
+from morph.sac.units import apply_token_units
 
 FINETUNE_MODES: tuple[str, ...] = ("full", "frozen-trunk", "heads")
 """Accepted fine-tune modes (see the module docstring)."""
@@ -47,11 +48,13 @@ def build_networks(
     config: Any,
     device: torch.device,
     init_seed: int | None,
+    token_units: str = "metres",
 ) -> Networks:
     """Build the actor, two critics and target copies, checked against the contract.
 
     With ``init_seed``, the initialisation runs under a forked CPU generator seeded with it, so
-    torch's global generator is left untouched.
+    torch's global generator is left untouched. Every network reads its tokens in
+    ``token_units`` (:func:`morph.sac.units.apply_token_units`), the targets too.
     """
     seeded = torch.random.fork_rng(devices=[]) if init_seed is not None else nullcontext()
     with seeded:
@@ -59,6 +62,8 @@ def build_networks(
             torch.manual_seed(init_seed)
         actor = backbone.build_actor(spec, config)
         critics = [backbone.build_critic(spec, config) for _ in range(2)]
+    for module in (actor, *critics):
+        apply_token_units(module, token_units)
     critic_list = nn.ModuleList(critics).to(device)
     nets = Networks(actor.to(device), critic_list, copy.deepcopy(critic_list))
     nets.target_critics.requires_grad_(False)

@@ -222,3 +222,15 @@ def _check(agent: SACAgent, saved: dict[str, Any], *, same_n_max: bool = True) -
         spec=agent.spec,
         same_n_max=same_n_max,
     )
+    units = saved_token_units(saved)
+    if units != agent.config.token_units:
+        raise ValueError(
+            f"the saved networks read tokens in {units!r} units, this agent's in "
+            f"{agent.config.token_units!r}: set --set sac.token_units={units}"
+        )
+
+
+def saved_token_units(saved: dict[str, Any]) -> str:
+    """The ``token_units`` the networks of ``saved`` were trained with (``"metres"`` for states
+    written before the field existed)."""
+    return str((saved.get("sac_config") or {}).get("token_units", "metres"))

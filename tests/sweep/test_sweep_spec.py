@@ -318,8 +318,8 @@ EXPECTED_COUNTS = {
     "a_transfer_2+4_to_3.yaml": (5, 10 * 5),
     "b_transfer_3_to_4.yaml": (3, 10 * 3),
     "c_sample_complexity.yaml": (9, 10 * 9),
-    "d_domain_randomisation.yaml": (6, 5 * 6),
-    "e_backbones.yaml": (4 * 23, 4 * 200),
+    "d_domain_randomisation.yaml": (7, 5 * 7),  # the paper's 6 agents and dr-reach
+    "e_backbones.yaml": (4 * 24, 4 * 205),
     "f_learning_env4.yaml": (4, 4 * 3),
     "h_extrapolation.yaml": (2, 4 * 5),
 }
