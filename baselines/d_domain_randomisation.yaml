@@ -28,8 +28,8 @@ stages:
       - {name: env5, args: {envs: [env5]}}
       - {name: dr, args: {envs: ["choice:env1/env2/env3/env4/env5"]}}
       # Beyond the paper: the same agent reading its tokens in units of its arm's reach
-      # (sac.token_units, morph/sac/units.py), so that arms which differ only in scale (env6 is
-      # a 4-link arm of half the training arms' reach) look alike.
+      # (sac.token_units, morph/sac/units.py), so that arms which differ only in scale look
+      # alike (env6, 2 L, has half the reach of env1-3 and two thirds of env4-5's).
       - name: dr-reach
         args: {envs: ["choice:env1/env2/env3/env4/env5"], set: {sac.token_units: reach}}
 sizes:

@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import torch
 
 from morph.backbones.base import BackboneSpec
-from morph.sac.config import SACConfig
+from morph.sac.config import SACConfig, TokenUnits
 from morph.sac.networks import resolve_backbone
+from morph.sac.units import TOKEN_UNITS
 
 if TYPE_CHECKING:
     from morph.sac.agent import SACAgent
@@ -230,7 +231,10 @@ def _check(agent: SACAgent, saved: dict[str, Any], *, same_n_max: bool = True) -
         )
 
 
-def saved_token_units(saved: dict[str, Any]) -> str:
+def saved_token_units(saved: dict[str, Any]) -> TokenUnits:
     """The ``token_units`` the networks of ``saved`` were trained with (``"metres"`` for states
     written before the field existed)."""
-    return str((saved.get("sac_config") or {}).get("token_units", "metres"))
+    units = (saved.get("sac_config") or {}).get("token_units", "metres")
+    if units not in TOKEN_UNITS:
+        raise ValueError(f"the saved token_units must be one of {TOKEN_UNITS}; got {units!r}")
+    return cast(TokenUnits, units)

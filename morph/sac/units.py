@@ -4,8 +4,8 @@ Every token feature is a length (:mod:`morph.layout`: a link's end point ``p_i``
 relative to it, in metres). The reach task is nearly scale-free: scaling every link and the goal by
 the same factor scales the goal square with them (``GOAL_SIZE * reach``), leaves the reward
 ``-d / reach`` and the joint-angle actions as they are. A network that reads metres still sees a
-half-sized arm as a new input range, so an agent trained on arms of 3-4 L reach fails more often on
-a 2 L arm than on the same arm scaled up by two.
+smaller arm than any it trained on as inputs outside its training range, even where the same arm
+scaled up is one it handles.
 
 * ``"metres"`` (the default): the tokens as the env gives them.
 * ``"reach"``: every token divided by its arm's reach, computed from the tokens themselves
@@ -14,8 +14,9 @@ a 2 L arm than on the same arm scaled up by two.
   the reach counts real links only, so padding invariance is kept.
 
 The conversion is a forward pre-hook on the actor and on every critic (:func:`apply_token_units`),
-so every caller of a network (the losses, acting, evaluation, policy files, benchmarks) reads the
-same units; it has no parameters and leaves state dicts unchanged.
+so every caller of the agent's networks (the losses, acting, evaluation, policy files) reads the
+same units; it has no parameters and leaves state dicts unchanged. (The per-backbone benchmark,
+``morph.bench backbones``, times the bare networks.)
 """
 
 from __future__ import annotations
@@ -51,16 +52,39 @@ def to_reach_units(tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return tokens / reach[:, None, None]  # [B, N, F]
 
 
-def _reach_units_hook(module: nn.Module, args: tuple[Any, ...]) -> tuple[Any, ...]:
-    tokens, mask, *rest = args  # (tokens [B, N, F], mask [B, N], globals [B, G], ...)
-    return (to_reach_units(tokens, mask), mask, *rest)
+def _reach_units_hook(
+    module: nn.Module, args: tuple[Any, ...], kwargs: dict[str, Any]
+) -> tuple[tuple[Any, ...], dict[str, Any]] | None:
+    """Divide the ``tokens`` argument (first positional or keyword) by the arm's reach. Inputs
+    of the wrong shape pass through unchanged, for the backbone's own input check to reject."""
+    tokens = args[0] if args else kwargs.get("tokens")
+    mask = args[1] if len(args) > 1 else kwargs.get("mask")
+    if not (
+        isinstance(tokens, torch.Tensor)
+        and isinstance(mask, torch.Tensor)
+        and tokens.dim() == 3
+        and tokens.shape[-1] >= 2
+        and mask.shape == tokens.shape[:2]
+        and mask.dtype == torch.bool
+    ):
+        return None
+    scaled = to_reach_units(tokens, mask)  # [B, N, F]
+    if args:
+        return (scaled, *args[1:]), kwargs
+    return args, {**kwargs, "tokens": scaled}
+
+
+_APPLIED = "_morph_token_units"
+"""Attribute that marks a module whose forward already converts its tokens."""
 
 
 def apply_token_units(module: nn.Module, units: str) -> nn.Module:
     """Make ``module`` (an actor or critic, called as ``module(tokens, mask, ...)``) read its
-    tokens in ``units``; returns ``module``. ``"metres"`` leaves it unchanged."""
+    tokens in ``units``; returns ``module``. ``"metres"`` leaves it unchanged; applying
+    ``"reach"`` twice converts once."""
     if units not in TOKEN_UNITS:
         raise ValueError(f"token_units must be one of {TOKEN_UNITS}; got {units!r}")
-    if units == "reach":
-        module.register_forward_pre_hook(_reach_units_hook)
+    if units == "reach" and getattr(module, _APPLIED, None) != "reach":
+        module.register_forward_pre_hook(_reach_units_hook, with_kwargs=True)
+        setattr(module, _APPLIED, "reach")
     return module

@@ -61,6 +61,7 @@ from morph.run_dir import (
     write_eval_csv,
 )
 from morph.sac import SACAgent, SACConfig, updates_due
+from morph.sac.state import saved_token_units
 
 
 def finetune_sac_config(sac: SACConfig, config: TrainConfig) -> SACConfig:
@@ -72,6 +73,17 @@ def finetune_sac_config(sac: SACConfig, config: TrainConfig) -> SACConfig:
     if config.init_from is None or explicit:
         return sac
     return dataclasses.replace(sac, learning_starts=sac.batch_size)
+
+
+def inherit_token_units(sac: SACConfig, config: TrainConfig, saved: dict[str, Any]) -> SACConfig:
+    """``sac`` reading tokens in the units of the pretrained agent ``saved`` (a fine-tune's
+    ``init_from``), unless the run sets ``sac.token_units`` itself: its weights only mean
+    something in the units they were trained in (a run that sets other units fails to load them,
+    :func:`morph.sac.state.load_weights`)."""
+    explicit = any(o.partition("=")[0].strip() == "token_units" for o in config.sac_overrides)
+    if explicit:
+        return sac
+    return dataclasses.replace(sac, token_units=saved_token_units(saved))
 
 
 class Trainer:
@@ -111,6 +123,7 @@ class Trainer:
                     "critics; fine-tune from a checkpoint, a run directory, an agent file "
                     "(python -m morph.export --with-critics) or zoo:NAME"
                 )
+            self.sac_config = inherit_token_units(self.sac_config, config, init["agent"])
         layout = RunLayout.from_config(config)
         if init is not None and not config.n_max:
             n_max = max(layout.n_max, int(init["n_max"]))
@@ -191,6 +204,7 @@ class Trainer:
             "networks": "actor, critics, target critics",
             "finetune": self.config.finetune,
             "learning_starts": self.sac_config.learning_starts,
+            "token_units": self.sac_config.token_units,
         }
         if self.config.finetune_reset_alpha or self.sac_config.alpha_mode == "fixed":
             why = "--finetune-reset-alpha" if self.config.finetune_reset_alpha else "alpha_mode"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import json
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from morph.envs import MultiMorphologyVectorEnv
 from morph.envs.kinematics import link_points
 from morph.evaluate import load_agent
 from morph.morphology import parse_spec
+from morph.run_dir import CONFIG_FILE
 from morph.sac import SACAgent, SACConfig
 from morph.sac.units import TOKEN_UNITS, apply_token_units, arm_reach, to_reach_units
 
@@ -117,13 +119,44 @@ def test_compiled_update_keeps_the_units(monkeypatch: pytest.MonkeyPatch) -> Non
     assert losses["reach", False] != pytest.approx(losses["metres", False], rel=1e-3)
 
 
-def test_policy_files_carry_the_units(tmp_path: Path) -> None:
+def test_the_hook_takes_keywords_converts_once_and_leaves_bad_input_to_the_backbone() -> None:
+    agent = SACAgent(LinkMLPBackbone, SPEC, "tiny", SACConfig(token_units="reach"), seed=0)
+    batch = make_batch([3, 2, 4, 1], seed=1)
+    obs = (batch.tokens, batch.mask, batch.globals)
+    expected, _ = agent.actor(*obs)  # [B, N]
+    by_name, _ = agent.actor(tokens=batch.tokens, mask=batch.mask, globals_=batch.globals)
+    torch.testing.assert_close(by_name, expected)
+    apply_token_units(agent.actor, "reach")  # a second time: still one conversion
+    torch.testing.assert_close(agent.actor(*obs)[0], expected)
+    gru = SACAgent("gru", SPEC, "tiny", SACConfig(token_units="reach"), seed=0)
+    with pytest.raises(ValueError, match="tokens"):
+        gru.actor(batch.tokens[0], batch.mask, batch.globals)  # [N, F]: the backbone's error
+
+
+def test_states_and_policy_files_from_before_the_field_read_as_metres() -> None:
+    metres = SACAgent(LinkMLPBackbone, SPEC, "tiny", SACConfig(), seed=0)
+    old = metres.state_dict()
+    del old["sac_config"]["token_units"]
+    SACAgent(LinkMLPBackbone, SPEC, "tiny", SACConfig(), seed=1).load_weights(old)
+    reach = SACAgent(LinkMLPBackbone, SPEC, "tiny", SACConfig(token_units="reach"), seed=1)
+    with pytest.raises(ValueError, match="'metres' units"):
+        reach.load_weights(old)
+    gru = SACAgent("gru", SPEC, "tiny", SACConfig(), seed=0)
+    payload = export.policy_payload({"agent": gru.state_dict()}, "memory")
+    assert payload.pop("token_units") == "metres"
+    obs = _obs(["1-1", "env4"])
+    np.testing.assert_array_equal(
+        export.policy_from_payload(payload)(obs), gru.act_np(obs, deterministic=True)
+    )
+
+
+def test_policy_files_and_fine_tunes_carry_the_units(tmp_path: Path, capsys) -> None:
+    tiny = ["--preset", "tiny", "--backbone", "gru", "--eval-envs", "env4", "--eval-every", "0",
+            "--final-eval-episodes", "1", "--no-progress", "--set", "sac.learning_starts=64",
+            "--set", "sac.batch_size=32"]  # fmt: skip
     run = tmp_path / "run"
-    args = ["--preset", "tiny", "--backbone", "gru", "--envs", "1-1,env4", "--eval-envs", "env4",
-            "--total-steps", "200", "--eval-every", "0", "--final-eval-episodes", "1",
-            "--no-progress", "--set", "sac.learning_starts=64", "--set", "sac.batch_size=32",
-            "--set", "sac.token_units=reach", "--run-dir", str(run)]  # fmt: skip
-    assert train.main(args) == 0
+    args = [*tiny, "--envs", "1-1,env4", "--total-steps", "200", "--run-dir", str(run)]
+    assert train.main([*args, "--set", "sac.token_units=reach"]) == 0
     out = export.export_policy(run, tmp_path / "policy.pt")
     assert torch.load(out, weights_only=True)["token_units"] == "reach"
     agent, _ = load_agent(run)
@@ -132,3 +165,12 @@ def test_policy_files_carry_the_units(tmp_path: Path) -> None:
     np.testing.assert_array_equal(
         export.load_policy(out)(obs), agent.act_np(obs, deterministic=True)
     )
+    # A fine-tune reads the units its weights were trained in, unless it sets others.
+    tune = [*tiny, "--envs", "env4", "--total-steps", "100", "--init-from", str(run)]
+    assert train.main([*tune, "--run-dir", str(tmp_path / "tune")]) == 0
+    config = json.loads((tmp_path / "tune" / CONFIG_FILE).read_text())
+    assert config["sac"]["token_units"] == config["carried"]["token_units"] == "reach"
+    capsys.readouterr()
+    bad = [*tune, "--run-dir", str(tmp_path / "bad"), "--set", "sac.token_units=metres"]
+    assert train.main(bad) != 0
+    assert "set --set sac.token_units=reach" in capsys.readouterr().err
