@@ -98,18 +98,24 @@ def _is_plain_sac(recipe: object) -> bool:
     )
 
 
-def model_label(backbone: object, preset: object, recipe: object = None) -> str:
+def model_label(
+    backbone: object, preset: object, recipe: object = None, token_units: object = None
+) -> str:
     """``gru`` for the default preset (or none recorded), else ``gru[paper]``, ``mlp[tiny]``...,
-    then ``+RECIPE`` for a run that did not train with plain SAC (``gru+morph``).
+    then ``+RECIPE`` for a run that did not train with plain SAC (``gru+morph``), then ``+reach``
+    for networks that read their tokens in units of the arm's reach (``sac.token_units``).
 
-    Runs of one backbone at different sizes, or trained by different recipes, are different
-    models; the label keeps them apart in every table and figure.
+    Runs of one backbone at different sizes, trained by different recipes or reading their
+    inputs in other units, are different models; the label keeps them apart in every table and
+    figure.
     """
     label = str(backbone)
     if preset is not None and preset != "" and preset != DEFAULT_PRESET:
         label = f"{label}[{preset}]"
     if recipe is not None and not _is_plain_sac(recipe):
         label = f"{label}+{recipe}"
+    if token_units is not None and token_units != "metres":
+        label = f"{label}+{token_units}"
     return label
 
 
@@ -434,6 +440,7 @@ def load_runs(
                 config.get("backbone", tags.get("backbone", "?")),
                 config.get("preset"),
                 config.get("recipe"),
+                (config.get("sac") or {}).get("token_units"),
             ),
             "preset": config.get("preset"),
             "seed": int(config.get("seed", tags.get("seed", -1))),

@@ -189,6 +189,8 @@ def test_model_label_names_preset_and_recipe() -> None:
     assert model_label("gru", "paper", "paper") == "gru[paper]"
     assert model_label("gnn", "default", "morph") == "gnn+morph"
     assert model_label("mlp", "tiny", "morph") == "mlp[tiny]+morph"
+    assert model_label("gru", "default", "morph2", "reach") == "gru+morph2+reach"
+    assert model_label("gru", "default", "morph2", "metres") == "gru+morph2"
 
 
 def test_where_accepts_any_value_given_for_a_key_and_every_key(tmp_path: Path, make_run) -> None:
