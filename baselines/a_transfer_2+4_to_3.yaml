@@ -90,6 +90,22 @@ sizes:
     stages:
       pretrain: {args: {total_steps: 100000}}
       finetune: {args: {total_steps: 40000}}
+  # cpu-morph with the networks reading tokens in units of the arm's reach (sac.token_units,
+  # morph/sac/units.py), which makes the randomised agent blind to scale: does it also keep the
+  # zero-shot transfer from 2 and 4 links of L to 3, whose links are a different fraction of the
+  # reach (1/2 and 1/4 against 1/3)? Both stages read reach units.
+  cpu-morph-reach:
+    args:
+      preset: default
+      recipe: morph2
+      eval_every: 10000
+      set: {sac.token_units: reach}
+    grid:
+      backbone: [gru]
+      seed: [0, 1, 2]
+    stages:
+      pretrain: {args: {total_steps: 100000}}
+      finetune: {args: {total_steps: 40000}}
   smoke:
     args:
       preset: tiny
