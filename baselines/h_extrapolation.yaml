@@ -49,6 +49,14 @@ sizes:
       set: {backbone.rounds: auto}
     grid: {backbone: [gnn], seed: [0, 1, 2]}
     stages: {train: {args: {total_steps: 100000}}}
+  # The gru reading its tokens in units of the arm's reach (sac.token_units, morph/sac/units.py):
+  # the randomised agent of baselines/d with it reads 94-100 % on 2-2, 0.25-0.25-0.25 and five
+  # links, where the one reading metres fails on the short arm (docs/results/randomisation).
+  morph-reach:
+    args:
+      set: {sac.token_units: reach}
+    grid: {backbone: [gru], seed: [0, 1, 2]}
+    stages: {train: {args: {total_steps: 100000}}}
   smoke:
     args:
       preset: tiny
