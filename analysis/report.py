@@ -18,6 +18,9 @@ Writes under ``DIR``:
 * ``report.md`` (everything, with notes on what was skipped) and ``PROVENANCE.md``.
 
 Every Markdown file ends with the command that produced it; every figure carries it in a footer.
+A report run again into the same ``DIR`` removes the files the previous one listed in its
+``PROVENANCE.md`` and this one did not write, so the folder never mixes two reports; other files
+(a hand-written ``README.md``) are left alone.
 """
 
 from __future__ import annotations
@@ -194,6 +197,7 @@ def build_report(
     from analysis import figures
 
     out.mkdir(parents=True, exist_ok=True)
+    previous = previous_outputs(out)
     rep = _Report(out, command, date, len(table.runs), table.root)
     rep.notes += table.notes
     runs = table.runs.drop(columns=["run_dir"])
@@ -345,7 +349,40 @@ def build_report(
         _provenance_md(rep, table, reps, seed, threshold, paper_path)
     )
     rep.files.append(out / "PROVENANCE.md")
+    remove_stale(out, previous, rep.files)
     return rep.files
+
+
+def previous_outputs(out: Path) -> list[str]:
+    """The file names an earlier report listed under "Outputs" in ``out/PROVENANCE.md``."""
+    path = out / "PROVENANCE.md"
+    if not path.is_file():
+        return []
+    _, found, rest = path.read_text().partition("\n## Outputs\n")
+    if not found:
+        return []
+    names = []
+    for line in rest.splitlines():
+        if line.startswith("- "):
+            names.append(line[2:].strip())
+        elif line.startswith("#"):
+            break
+    return names
+
+
+def remove_stale(out: Path, previous: Sequence[str], written: Sequence[Path]) -> list[Path]:
+    """Delete the files an earlier report wrote in ``out`` that this one did not (a table whose
+    runs are no longer selected, say), so the folder holds one report; files the report never
+    wrote are left alone. Returns the files removed."""
+    keep = {p.name for p in written}
+    removed = []
+    for name in previous:
+        path = out / name
+        if name not in keep and "/" not in name and path.is_file():
+            path.unlink()
+            removed.append(path)
+            print(f"removed {path}: written by the previous report, not by this one")
+    return removed
 
 
 def _paper_ratios(paper: pd.DataFrame, experiment: str) -> pd.DataFrame:

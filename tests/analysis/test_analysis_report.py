@@ -292,3 +292,19 @@ def test_canonical_env_matches_a_spec_and_the_label_a_run_writes() -> None:
     assert canonical_env("env4") == "env4"
     assert canonical_env("1-1-1") == "env4"  # the paper preset of three links of L
     assert canonical_env("random:n=2-4") == "random:n=2-4"  # not one arm: unchanged
+
+
+def test_a_second_report_removes_what_only_the_first_wrote(runs_root: Path, tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    assert main([str(runs_root), "--out", str(out), "--reps", "20"]) == 0
+    assert (out / "transfer_curves_a_transfer_2+4_to_3.png").exists()
+    (out / "README.md").write_text("a page of the user's, beside the report\n")
+    where = ["--where", "experiment=d_domain_randomisation"]
+    assert main([str(runs_root), "--out", str(out), "--reps", "20", *where]) == 0
+    assert not list(out.glob("transfer_curves_*"))  # only the first report had transfer runs
+    assert (out / "success_heatmap_d_domain_randomisation_train.png").exists()
+    assert (out / "README.md").read_text().startswith("a page of the user's")
+    listed = (out / "PROVENANCE.md").read_text().partition("## Outputs")[2]
+    assert sorted(p.name for p in out.iterdir() if p.name != "README.md") == sorted(
+        line[2:] for line in listed.splitlines() if line.startswith("- ")
+    )
