@@ -65,7 +65,7 @@ def test_reach_units_make_every_network_blind_to_scale(backbone_case) -> None:
             torch.testing.assert_close(q_scaled, q, rtol=1e-5, atol=1e-5)
 
 
-def _pose_tokens(lengths: tuple[float, ...], angles: list[float], goal: tuple[float, float]):
+def _pose_tokens(lengths: tuple[float, ...], angles: list[float], goal: np.ndarray) -> np.ndarray:
     points = np.reshape(link_points(lengths, angles), (-1, 2))  # [N, 2]
     return np.concatenate((points, np.asarray(goal) - points), axis=-1)  # [N, F]
 
