@@ -385,6 +385,37 @@ def _one_per_seed(
     return kept, {k: tuple(v) for k, v in dropped.items()}
 
 
+def same_task(table: RunTable, aliases: Mapping[str, str]) -> RunTable:
+    """``table`` with the runs of condition ``NEW`` read as condition ``OLD`` for each
+    ``NEW -> OLD`` of ``aliases``: two conditions that train and test the same task with
+    different models (``dr`` and ``dr-reach``), made one task so that the models are compared
+    on it (aggregates, probability of improvement).
+
+    Raises:
+        ValueError: if a condition is unknown, or if a model has runs in both, so that merging
+            would pool two different things as seeds of one.
+    """
+    runs = table.runs.copy()
+    for new, old in aliases.items():
+        for name in (new, old):
+            if not (runs["condition"] == name).any():
+                raise ValueError(
+                    f"--same-task {new}={old}: no run has condition {name!r}; conditions: "
+                    f"{sorted(runs['condition'].unique())}"
+                )
+        keys = ["experiment", "stage", "backbone"]
+        both = set(map(tuple, runs.loc[runs["condition"] == new, keys].values)) & set(
+            map(tuple, runs.loc[runs["condition"] == old, keys].values)
+        )
+        if both:
+            raise ValueError(
+                f"--same-task {new}={old}: model(s) {sorted(b[2] for b in both)} have runs in "
+                "both conditions; only conditions whose models differ can be one task"
+            )
+        runs.loc[runs["condition"] == new, "condition"] = old
+    return dataclasses.replace(table, runs=runs)
+
+
 def load_runs(
     root: str | Path,
     *,

@@ -37,7 +37,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import aggregate, labels, stats, tables
-from analysis.load import RunTable, load_runs, relative_to
+from analysis.load import RunTable, load_runs, relative_to, same_task
 from morph.cli import HelpFormatter
 
 PROFILE_TAUS: int = 21
@@ -88,6 +88,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--include-unfinished", action="store_true", help="also read runs without done.json"
     )
+    p.add_argument(
+        "--same-task",
+        action="append",
+        default=[],
+        metavar="NEW=OLD",
+        help="read the runs of condition NEW as condition OLD, so that their models (which must "
+        "differ, e.g. gru+morph2 and gru+morph2+reach) are compared on one task, e.g. "
+        "dr-reach=dr (repeatable; default: none)",
+    )
     return p
 
 
@@ -96,13 +105,13 @@ def _safe_stem(stem: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.+=-]+", "-", stem).strip("-")
 
 
-def _kv(items: Sequence[str]) -> dict[str, str | tuple[str, ...]]:
+def _kv(items: Sequence[str], flag: str = "--where") -> dict[str, str | tuple[str, ...]]:
     """``KEY=VALUE`` items as ``{KEY: VALUE}``, or ``{KEY: (VALUE, ...)}`` for a repeated key."""
     out: dict[str, tuple[str, ...]] = {}
     for item in items:
         key, eq, value = item.partition("=")
         if not eq or not key:
-            raise ValueError(f"--where expects KEY=VALUE; got {item!r}")
+            raise ValueError(f"{flag} expects KEY=VALUE; got {item!r}")
         out[key] = (*out.get(key, ()), value)
     return {k: v[0] if len(v) == 1 else v for k, v in out.items()}
 
@@ -154,6 +163,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args.paper
             )  # a bad file is an error now, not a traceback later
         table = load_runs(args.runs_dir, include_unfinished=args.include_unfinished, where=where)
+        aliases = _kv(args.same_task, "--same-task")
+        if any(not isinstance(v, str) for v in aliases.values()):
+            raise ValueError("--same-task: each condition NEW may be given once")
+        table = same_task(table, {k: str(v) for k, v in aliases.items()})
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -308,3 +308,30 @@ def test_a_second_report_removes_what_only_the_first_wrote(runs_root: Path, tmp_
     assert sorted(p.name for p in out.iterdir() if p.name != "README.md") == sorted(
         line[2:] for line in listed.splitlines() if line.startswith("- ")
     )
+
+
+def test_same_task_compares_two_conditions_models_on_one_task(
+    tmp_path: Path, make_run, capsys
+) -> None:
+    root = tmp_path / "runs"
+    d = "d_domain_randomisation"
+    for seed in range(3):
+        for cond, units, rate in (("dr", "metres", 0.7), ("dr-reach", "reach", 0.99)):
+            make_run(root, experiment=d, stage="train", condition=cond, backbone="gru",
+                     seed=seed, evals={"env1": 0.95, "env6": rate - 0.01 * seed},
+                     config={"sac": {"token_units": units}})  # fmt: skip
+    out = tmp_path / "report"
+    argv = [str(root), "--out", str(out), "--reps", "20", "--same-task", "dr-reach=dr"]
+    assert main(argv) == 0
+    agg = pd.read_csv(out / "backbones_aggregates.csv")
+    iqm = agg[agg["aggregate"] == "IQM"].set_index("backbone")
+    assert set(iqm.index) == {"gru", "gru+reach"} and set(iqm["n_runs"]) == {3}
+    assert iqm.loc["gru+reach", "estimate_pct"] > iqm.loc["gru", "estimate_pct"]
+    assert (out / "backbones_improvement_probability.csv").exists()
+    for bad, why in (
+        ("dr-reach=nope", "no run has condition 'nope'"),
+        ("dr=dr", "have runs in both"),
+    ):
+        capsys.readouterr()
+        assert main([str(root), "--out", str(out), "--same-task", bad]) == 2
+        assert why in capsys.readouterr().err
