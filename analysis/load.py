@@ -396,7 +396,10 @@ def same_task(table: RunTable, aliases: Mapping[str, str]) -> RunTable:
             would pool two different things as seeds of one.
     """
     runs = table.runs.copy()
+    notes = list(table.notes)
     for new, old in aliases.items():
+        if new == old:
+            raise ValueError(f"--same-task {new}={old}: NEW and OLD must be two conditions")
         for name in (new, old):
             if not (runs["condition"] == name).any():
                 raise ValueError(
@@ -413,7 +416,8 @@ def same_task(table: RunTable, aliases: Mapping[str, str]) -> RunTable:
                 "both conditions; only conditions whose models differ can be one task"
             )
         runs.loc[runs["condition"] == new, "condition"] = old
-    return dataclasses.replace(table, runs=runs)
+        notes.append(f"condition {new!r} read as {old!r} (--same-task): one task, two models")
+    return dataclasses.replace(table, runs=runs, notes=tuple(notes))
 
 
 def load_runs(

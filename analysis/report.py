@@ -19,18 +19,20 @@ Writes under ``DIR``:
 
 Every Markdown file ends with the command that produced it; every figure carries it in a footer.
 A report run again into the same ``DIR`` removes the files the previous one listed in its
-``PROVENANCE.md`` and this one did not write, so the folder never mixes two reports; other files
-(a hand-written ``README.md``) are left alone.
+``PROVENANCE.md`` (with the digest of what it wrote) and this one did not write, where they are
+unchanged, so the folder does not mix two reports; other files (a hand-written ``README.md``) are
+left alone.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime as dt
+import hashlib
 import re
 import shlex
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -366,35 +368,50 @@ def build_report(
     return rep.files
 
 
-def previous_outputs(out: Path) -> list[str]:
-    """The file names an earlier report listed under "Outputs" in ``out/PROVENANCE.md``."""
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def previous_outputs(out: Path) -> dict[str, str]:
+    """The files an earlier report listed under "Outputs" in ``out/PROVENANCE.md``, each with
+    the digest of the content it wrote (the list's lines up to the first that is not an item;
+    items without a digest, as older reports wrote them, are left out)."""
     path = out / "PROVENANCE.md"
     if not path.is_file():
-        return []
+        return {}
     _, found, rest = path.read_text().partition("\n## Outputs\n")
     if not found:
-        return []
-    names = []
-    for line in rest.splitlines():
-        if line.startswith("- "):
-            names.append(line[2:].strip())
-        elif line.startswith("#"):
-            break
-    return names
+        return {}
+    listed: dict[str, str] = {}
+    for line in rest.lstrip("\n").splitlines():
+        item = _OUTPUT_ITEM.match(line)
+        if item is None:
+            if not line.startswith("- "):
+                break
+            continue
+        listed[item["name"]] = item["digest"]
+    return listed
 
 
-def remove_stale(out: Path, previous: Sequence[str], written: Sequence[Path]) -> list[Path]:
+_OUTPUT_ITEM = re.compile(r"^- (?P<name>[A-Za-z0-9_.+=-]+) `sha256:(?P<digest>[0-9a-f]{16})`$")
+"""An output line of ``PROVENANCE.md``: a file name (stems through :func:`_safe_stem`) and the
+first 16 hex digits of the SHA-256 of what the report wrote."""
+
+
+def remove_stale(out: Path, previous: Mapping[str, str], written: Sequence[Path]) -> list[Path]:
     """Delete the files an earlier report wrote in ``out`` that this one did not (a table whose
-    runs are no longer selected, say), so the folder holds one report; files the report never
-    wrote are left alone. Returns the files removed."""
+    runs are no longer selected, say), so the folder holds one report. Only a file whose content
+    is still what that report wrote (its digest) goes: anything else, a hand-written
+    ``README.md`` or an output edited since, stays. Returns the files removed."""
     keep = {p.name for p in written}
     removed = []
-    for name in previous:
+    for name, digest in previous.items():
         path = out / name
-        if name not in keep and "/" not in name and path.is_file():
-            path.unlink()
-            removed.append(path)
-            print(f"removed {path}: written by the previous report, not by this one")
+        if name in keep or not path.is_file() or _digest(path) != digest:
+            continue
+        path.unlink()
+        removed.append(path)
+        print(f"removed {path}: written by the previous report, not by this one")
     return removed
 
 
@@ -548,7 +565,7 @@ def _provenance_md(
         for r in table.runs.itertuples()
     ]
     lines += ["", "## Outputs", ""]
-    lines += [f"- {p.name}" for p in rep.files]
+    lines += [f"- {p.name} `sha256:{_digest(p)}`" for p in rep.files]
     lines += ["- PROVENANCE.md", "", f"_{rep.footer}_", ""]
     return "\n".join(lines)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -306,8 +307,19 @@ def test_a_second_report_removes_what_only_the_first_wrote(runs_root: Path, tmp_
     assert (out / "README.md").read_text().startswith("a page of the user's")
     listed = (out / "PROVENANCE.md").read_text().partition("## Outputs")[2]
     assert sorted(p.name for p in out.iterdir() if p.name != "README.md") == sorted(
-        line[2:] for line in listed.splitlines() if line.startswith("- ")
+        line[2:].split(" ")[0] for line in listed.splitlines() if line.startswith("- ")
     )
+    # A list edited by hand never deletes what the report did not write: a name given another
+    # file's digest, a path outside the folder with its own.
+    (tmp_path / "x.md").write_text("outside\n")
+    x_digest = hashlib.sha256(b"outside\n").hexdigest()[:16]
+    provenance = out / "PROVENANCE.md"
+    text = provenance.read_text().replace(
+        "- runs.md `", f"- ../x.md `sha256:{x_digest}`\n- README.md `"
+    )
+    provenance.write_text(text)
+    assert main([str(runs_root), "--out", str(out), "--reps", "20", *where]) == 0
+    assert (out / "README.md").exists() and (tmp_path / "x.md").exists()
 
 
 def test_same_task_compares_two_conditions_models_on_one_task(
@@ -328,9 +340,13 @@ def test_same_task_compares_two_conditions_models_on_one_task(
     assert set(iqm.index) == {"gru", "gru+reach"} and set(iqm["n_runs"]) == {3}
     assert iqm.loc["gru+reach", "estimate_pct"] > iqm.loc["gru", "estimate_pct"]
     assert (out / "backbones_improvement_probability.csv").exists()
+    assert "condition 'dr-reach' read as 'dr'" in (out / "report.md").read_text()
+    make_run(root, experiment=d, stage="train", condition="dr-other", backbone="gru", seed=0,
+             evals={"env1": 0.9, "env6": 0.5}, config={"sac": {"token_units": "metres"}})  # fmt: skip
     for bad, why in (
         ("dr-reach=nope", "no run has condition 'nope'"),
-        ("dr=dr", "have runs in both"),
+        ("dr=dr", "must be two conditions"),
+        ("dr-other=dr", "model(s) ['gru'] have runs in both"),
     ):
         capsys.readouterr()
         assert main([str(root), "--out", str(out), "--same-task", bad]) == 2
