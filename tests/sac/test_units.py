@@ -44,6 +44,8 @@ def test_arm_reach_is_the_sum_of_link_lengths_and_ignores_padding() -> None:
     scaled = to_reach_units(tokens, mask)  # [B, N, F]
     torch.testing.assert_close(arm_reach(scaled, mask), torch.ones(len(ARMS)))
     assert bool((scaled[~mask] == 0).all())  # padded slots stay 0
+    empty = to_reach_units(torch.zeros(1, 3, 4), torch.zeros(1, 3, dtype=torch.bool))  # no link
+    assert bool((empty == 0).all())  # the reach's floor: 0, not 0 / 0
 
 
 def test_reach_units_make_every_network_blind_to_scale(backbone_case) -> None:
