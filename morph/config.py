@@ -140,6 +140,15 @@ class TrainConfig:
         "stop training after this many seconds of wall clock (evaluations included) and make the "
         "final evaluation; 0: no limit. Such a run's length depends on the machine",
     )
+    stop_at_success: float = option(
+        0.0,
+        "stop training once every training arm among --eval-envs has read at least this success "
+        "rate (0-1) in --stop-patience periodic evaluations in a row, then make the final "
+        "evaluation; done.json says stopped_by plateau (morph/train/plateau.py). 0: off",
+    )
+    stop_patience: int = option(
+        3, "periodic evaluations in a row that --stop-at-success needs (default: 3)"
+    )
     tensorboard: bool = option(
         True,
         "also write every metrics.csv row to TensorBoard event files in RUN_DIR/tb "
@@ -193,6 +202,22 @@ class TrainConfig:
         ):
             raise ValueError(
                 f"max_wall_time must be a number of seconds >= 0; got {self.max_wall_time!r}"
+            )
+        if (
+            isinstance(self.stop_at_success, bool)
+            or not isinstance(self.stop_at_success, int | float)
+            or not 0 <= self.stop_at_success <= 1
+        ):
+            raise ValueError(
+                f"stop_at_success must be a success rate in [0, 1] (0: off); got "
+                f"{self.stop_at_success!r}"
+            )
+        if isinstance(self.stop_patience, bool) or self.stop_patience < 1:
+            raise ValueError(f"stop_patience must be an int >= 1; got {self.stop_patience!r}")
+        if self.stop_at_success > 0 and self.eval_every == 0:
+            raise ValueError(
+                "stop_at_success reads the periodic evaluations, but eval_every is 0 (only the "
+                "final one): set --eval-every"
             )
         if not 0 <= self.n_max <= MAX_LINKS:
             raise ValueError(f"n_max must lie in [0, {MAX_LINKS}]; got {self.n_max}")

@@ -62,6 +62,7 @@ from morph.run_dir import (
 )
 from morph.sac import SACAgent, SACConfig, updates_due
 from morph.sac.state import saved_token_units
+from morph.train.plateau import PlateauRule, PlateauState, training_arms_evaluated
 
 
 def finetune_sac_config(sac: SACConfig, config: TrainConfig) -> SACConfig:
@@ -179,6 +180,12 @@ class Trainer:
                 self.env.horizon,
                 self.sac_config.her_strategy,
             )
+        self.plateau_rule: PlateauRule | None = None
+        """``--stop-at-success``: when the training arms have plateaued (None: off)."""
+        if config.stop_at_success > 0:
+            watched = training_arms_evaluated(layout.train, layout.eval)
+            self.plateau_rule = PlateauRule(config.stop_at_success, config.stop_patience, watched)
+        self.plateau = PlateauState()
         self.step = 0
         self.wall_time = 0.0
         self.obs: VecObs | None = None
@@ -247,6 +254,7 @@ class Trainer:
             "episodes_since_log": {k: [list(e) for e in v] for k, v in self.ep_stats.items()},
             "hindsight": self.hindsight.state_dict() if self.hindsight is not None else None,
             "nstep": self.nstep.state_dict() if self.nstep is not None else None,
+            "plateau": self.plateau.state_dict(),
         }
         save_checkpoint(self.run_dir / CHECKPOINT_FILE, payload)
 
@@ -267,6 +275,7 @@ class Trainer:
         restore_rng_state(ckpt["rng"], self.np_rng)
         self.step = int(ckpt["step"])
         self.wall_time = float(ckpt["wall_time"])
+        self.plateau = PlateauState.from_saved(ckpt.get("plateau"), self.config.total_steps)
         self.ep_stats = defaultdict(list)
         for label, eps in ckpt["episodes_since_log"].items():
             self.ep_stats[label] = [(float(r), bool(s)) for r, s in eps]
@@ -342,6 +351,21 @@ class Trainer:
         writer.write(self.step, self.wall_time, _eval_rows(results))
         return results
 
+    def _count_plateau(self, results: list[EvalResult]) -> None:
+        """Count a periodic evaluation towards ``--stop-at-success``; end the run when due."""
+        rule = self.plateau_rule
+        if rule is None:
+            return
+        self.plateau.streak = rule.streak_after(self.plateau.streak, results)
+        if rule.reached(self.plateau.streak):
+            self.plateau.stopped_budget = self.config.total_steps
+
+    def _stopped_by(self) -> str:
+        """What ended the training: ``done.json``'s ``stopped_by``."""
+        if self.plateau.stopped:
+            return "plateau"
+        return "total_steps" if self.step >= self.config.total_steps else "max_wall_time"
+
     def run(self, resume: bool = False) -> list[EvalResult]:
         """Train to ``total_steps``, evaluate, write ``eval.csv`` and ``done.json``."""
         cfg = self.config
@@ -371,6 +395,13 @@ class Trainer:
                 f"morph.train: fine-tune from {cfg.init_from}: log alpha "
                 f"{self.carried['log_alpha']}, first update after "
                 f"{self.sac_config.learning_starts} steps",
+                flush=True,
+            )
+        if self.plateau_rule is not None:
+            rule = self.plateau_rule
+            print(
+                f"morph.train: stops once {', '.join(rule.watched)} read >= {rule.threshold:g} in "
+                f"{rule.patience} evaluations in a row (--stop-at-success)",
                 flush=True,
             )
         if self.sac_config.compile:
@@ -411,7 +442,9 @@ class Trainer:
         assert obs is not None
         hooks = self.hooks
         try:
-            while self.step < cfg.total_steps and not self._out_of_time():
+            while (
+                self.step < cfg.total_steps and not self._out_of_time() and not self.plateau.stopped
+            ):
                 arms = list(self.env.morphologies)  # before the step: auto-reset may resample
                 with hooks.section("act"):
                     actions = self._explore(obs)  # [K, N_max] unit
@@ -457,6 +490,7 @@ class Trainer:
                     latest_success = float(np.mean([r.success_rate for r in results]))
                     bar.evaluated(latest_success)
                     next_eval = _next_multiple(self.step, cfg.eval_every)
+                    self._count_plateau(results)
                 if self.step >= next_ckpt:
                     self.obs = obs
                     self.save()
@@ -472,9 +506,7 @@ class Trainer:
                 {
                     "step": self.step,
                     "wall_time": self.wall_time,
-                    "stopped_by": "total_steps"
-                    if self.step >= cfg.total_steps
-                    else "max_wall_time",
+                    "stopped_by": self._stopped_by(),
                     "num_updates": self.agent.num_updates,
                     "warnings": warnings,
                     "eval": [r.as_row() for r in results],
