@@ -53,6 +53,8 @@ RUN_COLUMNS: tuple[str, ...] = (
     "target",
     "size",
     "total_steps",
+    "steps_done",
+    "stopped_by",
     "init_from",
     "group",
     "finished",
@@ -482,6 +484,7 @@ def load_runs(
             "target": _tag(tags, "target", None),
             "size": _tag(tags, "size", None),
             "total_steps": config.get("total_steps"),
+            **_done_fields(run_dir / DONE_FILE),
             "init_from": init_from,
             "group": group_id(groups.key(run)),
             "finished": finished,
@@ -545,6 +548,24 @@ def load_runs(
             f"runs of several sizes are mixed ({', '.join(sizes)}); filter with --where size=NAME"
         )
     return RunTable(root, runs, metrics, evals, tuple(notes), gaps, duplicates)
+
+
+def _done_fields(path: Path) -> dict[str, Any]:
+    """``steps_done`` and ``stopped_by`` of a run's ``done.json`` (the steps it trained, and
+    whether its budget, its wall-clock limit or ``--stop-at-success`` ended it); None for a run
+    without one, or whose file lacks them."""
+    out: dict[str, Any] = {"steps_done": None, "stopped_by": None}
+    if not path.exists():
+        return out
+    try:
+        done = read_json(path)
+    except ValueError:
+        return out
+    if isinstance(done.get("step"), int):
+        out["steps_done"] = done["step"]
+    if isinstance(done.get("stopped_by"), str):
+        out["stopped_by"] = done["stopped_by"]
+    return out
 
 
 def _gaps(

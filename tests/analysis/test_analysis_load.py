@@ -184,6 +184,23 @@ def test_parameter_counts_are_read_and_shown_per_group(tmp_path: Path, make_run)
     assert only == ""  # (a runs table without the column)
 
 
+def test_the_steps_a_run_trained_and_what_stopped_it_are_read_from_done_json(
+    tmp_path: Path, make_run
+) -> None:
+    from morph.atomic import atomic_write_json
+
+    plateaued = _evals_run(make_run, tmp_path, 0, 0.9, suffix="-a")
+    atomic_write_json(plateaued / "done.json", {"step": 600, "stopped_by": "plateau"})
+    _evals_run(make_run, tmp_path, 1, 0.9, suffix="-b")  # a done.json without those keys
+    unreadable = _evals_run(make_run, tmp_path, 2, 0.9, suffix="-c")
+    (unreadable / "done.json").write_text("{not json")
+    runs = load_runs(tmp_path).runs.sort_values("seed")
+    assert runs["steps_done"].tolist()[0] == 600 and runs["stopped_by"].tolist()[0] == "plateau"
+    assert runs["steps_done"].isna().tolist()[1:] == [True, True]
+    assert runs["stopped_by"].isna().tolist()[1:] == [True, True]
+    assert runs["total_steps"].tolist() == [1000, 1000, 1000]  # the budget stays the budget
+
+
 def test_model_label_names_preset_and_recipe() -> None:
     assert model_label("gru", None) == model_label("gru", "default", "sac") == "gru"
     assert model_label("gru", "paper", "paper") == "gru[paper]"
