@@ -21,11 +21,15 @@ grid:
 stages:
   - name: train
     variants:
-      - {name: env1, args: {envs: [env1]}}
-      - {name: env2, args: {envs: [env2]}}
-      - {name: env3, args: {envs: [env3]}}
-      - {name: env4, args: {envs: [env4]}}
-      - {name: env5, args: {envs: [env5]}}
+      # The single-environment agents train until their one training arm has plateaued (the
+      # issue's protocol: "until its training arms plateau, and record the steps used"): they stop
+      # once it reads >= 95 % in three periodic evaluations in a row (morph/train/plateau.py), or
+      # at the size's budget; done.json records the steps and what stopped them.
+      - {name: env1, args: {envs: [env1], stop_at_success: 0.95, stop_patience: 3}}
+      - {name: env2, args: {envs: [env2], stop_at_success: 0.95, stop_patience: 3}}
+      - {name: env3, args: {envs: [env3], stop_at_success: 0.95, stop_patience: 3}}
+      - {name: env4, args: {envs: [env4], stop_at_success: 0.95, stop_patience: 3}}
+      - {name: env5, args: {envs: [env5], stop_at_success: 0.95, stop_patience: 3}}
       - {name: dr, args: {envs: ["choice:env1/env2/env3/env4/env5"]}}
       # Beyond the paper: the same agent reading its tokens in units of its arm's reach
       # (sac.token_units, morph/sac/units.py), so that arms which differ only in scale look
