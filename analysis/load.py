@@ -64,6 +64,12 @@ RUN_COLUMNS: tuple[str, ...] = (
 (:func:`group_id`); ``variant`` what sets its group apart from the other groups of its cell
 (:data:`VARIANT_CELL`), empty when the cell has one group."""
 
+PLATEAU_FIELDS: tuple[str, ...] = ("stop_at_success", "stop_patience")
+""":class:`morph.config.TrainConfig` fields that enter a group's key only where the run used the
+plateau rule (``--stop-at-success``): a run without it keeps the key, and the group id, it had
+before the rule existed.
+"""
+
 SEED_FIELDS: tuple[str, ...] = ("seed",)
 """:class:`morph.config.TrainConfig` fields that vary between the seeds of one group."""
 
@@ -207,7 +213,8 @@ def group_key(config: Mapping[str, Any], init_group: str | None = None) -> dict[
     """What must match for two runs to be seeds of one group.
 
     Every :class:`morph.config.TrainConfig` field of ``config`` (its default where the file
-    lacks it or holds null) except :data:`SEED_FIELDS` and :data:`LOGGING_FIELDS`, with
+    lacks it or holds null) except :data:`SEED_FIELDS`, :data:`LOGGING_FIELDS` and, for a run
+    without the plateau rule, :data:`PLATEAU_FIELDS`, with
     :data:`SEED_TAGS` left out of ``tags``. A fine-tune
     names its own seed's checkpoint in ``init_from``, so ``init_from`` is replaced by
     ``init_group``, the group of the run that wrote that checkpoint, when it is known.
@@ -217,6 +224,8 @@ def group_key(config: Mapping[str, Any], init_group: str | None = None) -> dict[
     for f in dataclasses.fields(TrainConfig):
         if f.name in SEED_FIELDS or f.name in LOGGING_FIELDS or f.name == "derived":
             continue
+        if f.name in PLATEAU_FIELDS and not config.get("stop_at_success"):
+            continue  # the rule is off: its fields change nothing (and old runs lack them)
         value = config.get(f.name)
         if f.name == "recipe" and value is None:
             value = LEGACY_RECIPE  # (written before recipes existed: plain SAC)

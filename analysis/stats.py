@@ -126,7 +126,9 @@ def sample_complexity(
     curves: pd.DataFrame, table: RunTable, threshold: float = DEFAULT_THRESHOLD
 ) -> pd.DataFrame:
     """Steps (and wall-clock seconds) to ``threshold`` per run; runs that never got there count
-    as their total steps (and their whole wall time).
+    as the steps they trained (and their whole wall time): ``done.json``'s step where the runs
+    table has it (a run stopped by its wall clock or ``--stop-at-success`` trained fewer than its
+    ``total_steps``), else ``total_steps``.
 
     ``seconds`` is the run's own ``metrics.csv`` ``wall_time`` at its first evaluation at or after
     the crossing step (evaluations included, as the run spent them); for a run that never got
@@ -134,12 +136,15 @@ def sample_complexity(
 
     Returns:
         Columns ``GROUP + seed, run, steps, seconds, reached, budget`` (``budget``: what a run
-        that never got there counts as, its total steps).
+        that never got there counts as, the steps it trained).
     """
     cols = [*GROUP, "seed", "run", "steps", "seconds", "reached", "budget"]
     if curves.empty:
         return pd.DataFrame(columns=cols)
-    total = table.runs.set_index("run")["total_steps"]
+    runs = table.runs.set_index("run")
+    total = runs["total_steps"]
+    if "steps_done" in runs:  # (a runs table from before the column: the budget only)
+        total = runs["steps_done"].where(runs["steps_done"].notna(), total)
     clock = _evaluation_clock(table)
     rows = []
     for run, r in curves.groupby("run", sort=True):

@@ -212,7 +212,11 @@ class TrainConfig:
                 f"stop_at_success must be a success rate in [0, 1] (0: off); got "
                 f"{self.stop_at_success!r}"
             )
-        if isinstance(self.stop_patience, bool) or self.stop_patience < 1:
+        if (
+            isinstance(self.stop_patience, bool)
+            or not isinstance(self.stop_patience, int)
+            or self.stop_patience < 1
+        ):
             raise ValueError(f"stop_patience must be an int >= 1; got {self.stop_patience!r}")
         if self.stop_at_success > 0 and self.eval_every == 0:
             raise ValueError(

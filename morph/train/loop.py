@@ -341,14 +341,16 @@ class Trainer:
                 e.discount,
             )
 
-    def _evaluate(self, writer: MetricsWriter, episodes: int) -> list[EvalResult]:
-        """Evaluate the deterministic policy and write its rows at the current step."""
+    def _evaluate(self, writer: MetricsWriter | None, episodes: int) -> list[EvalResult]:
+        """Evaluate the deterministic policy; write its rows at the current step (unless
+        ``writer`` is None)."""
 
         def policy(o: VecObs) -> np.ndarray:
             return self.agent.act_np(o, deterministic=True)
 
         results = evaluate_policy(policy, self.layout.eval, episodes, self.layout.n_max)
-        writer.write(self.step, self.wall_time, _eval_rows(results))
+        if writer is not None:
+            writer.write(self.step, self.wall_time, _eval_rows(results))
         return results
 
     def _count_plateau(self, results: list[EvalResult]) -> None:
@@ -486,11 +488,13 @@ class Trainer:
                 # A periodic evaluation due at the last step is left to the final one (one row per
                 # step and arm, from the final evaluation's episodes).
                 if cfg.eval_every and next_eval <= self.step < cfg.total_steps:
-                    results = self._evaluate(writer, cfg.eval_episodes)
+                    results = self._evaluate(None, cfg.eval_episodes)
+                    self._count_plateau(results)
+                    if not self.plateau.stopped:  # (else the final evaluation has this step)
+                        writer.write(self.step, self.wall_time, _eval_rows(results))
                     latest_success = float(np.mean([r.success_rate for r in results]))
                     bar.evaluated(latest_success)
                     next_eval = _next_multiple(self.step, cfg.eval_every)
-                    self._count_plateau(results)
                 if self.step >= next_ckpt:
                     self.obs = obs
                     self.save()
@@ -545,6 +549,15 @@ def run_warnings(config: TrainConfig, sac: SACConfig, num_envs: int) -> list[str
     last = -(-config.total_steps // num_envs) * num_envs
     filled = min(last, sac.buffer_size, config.total_steps)
     updates = updates_due(sac, last) if filled >= sac.batch_size else 0
+    if config.stop_at_success > 0 and config.eval_every > 0:
+        periodic = (config.total_steps - 1) // config.eval_every  # (the last one is the final)
+        if periodic < config.stop_patience:
+            out.append(
+                f"--stop-at-success can never stop this run: it makes {periodic} periodic "
+                f"evaluation(s) (--eval-every {config.eval_every} within --total-steps "
+                f"{config.total_steps}) and needs {config.stop_patience} in a row "
+                "(--stop-patience)"
+            )
     if updates == 0 or config.total_steps <= sac.learning_starts:
         out.append(
             f"this run makes {updates} gradient update(s): --total-steps {config.total_steps} is "

@@ -118,6 +118,17 @@ def test_what_only_changes_the_records_does_not_split_a_group(tmp_path: Path, ma
     assert load_runs(tmp_path).runs["group"].nunique() == 1
 
 
+def test_the_plateau_rule_enters_a_group_only_where_a_run_used_it() -> None:
+    old = {"backbone": "gru", "seed": 0}  # written before the rule existed
+    off = {"backbone": "gru", "seed": 1, "stop_at_success": 0.0, "stop_patience": 3}
+    off_other_patience = {**off, "stop_patience": 5}  # no rule: the patience changes nothing
+    on = {**off, "stop_at_success": 0.95}
+    assert group_key(old) == group_key(off) == group_key(off_other_patience)
+    assert "stop_at_success" not in group_key(off)  # (so old runs keep their group ids)
+    assert group_key(on) != group_key(off)
+    assert group_key(on) != group_key({**on, "stop_patience": 5})
+
+
 def test_a_derived_override_groups_with_the_same_override_given() -> None:
     old = {"backbone": "gru", "seed": 0, "sac_overrides": ["compile=true"]}  # before 'derived'
     new = {"backbone": "gru", "seed": 1, "sac_overrides": [], "derived": {"sac.compile": "true"}}

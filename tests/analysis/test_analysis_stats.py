@@ -117,6 +117,22 @@ def test_censored_median_gives_no_ratio(tmp_path: Path, make_run, crossing_curve
     assert summary.loc["scratch", "ratio_to_scratch"] == 1.0
 
 
+def test_a_run_stopped_early_that_never_got_there_counts_its_trained_steps(
+    tmp_path: Path, make_run, crossing_curve
+) -> None:
+    from morph.atomic import atomic_write_json
+
+    kwargs = dict(experiment="x", stage="ft", condition="scratch", backbone="gru", target="env4")
+    stopped = make_run(tmp_path, seed=0, curve=crossing_curve(10_000, STEPS), **kwargs)
+    atomic_write_json(stopped / "done.json", {"step": 600, "stopped_by": "max_wall_time"})
+    make_run(tmp_path, seed=1, curve=crossing_curve(10_000, STEPS), **kwargs)  # no step in done
+    table = load_runs(tmp_path)
+    per_run = stats.sample_complexity(stats.target_curves(table), table).set_index("seed")
+    assert not per_run["reached"].any()
+    assert per_run.loc[0, "budget"] == per_run.loc[0, "steps"] == 600  # what it trained
+    assert per_run.loc[1, "budget"] == 1000  # its total_steps
+
+
 def test_curve_quantiles_by_hand(transfer_root: Path) -> None:
     table = load_runs(transfer_root)
     q = stats.quantile_curves(stats.align_curves(stats.target_curves(table)))

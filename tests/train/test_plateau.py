@@ -91,22 +91,24 @@ def test_bad_stop_flags_are_refused_with_the_field_named(
 
 
 @pytest.fixture
-def solved_from_200(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Evaluations that read 100 % on every arm from step 200 on and 0 % before; the policy still
-    runs (one episode per arm), so the run is otherwise the real one."""
+def solved_from_200(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
+    """Evaluations that read 100 % on every arm from step ``solved["from"]`` (200) on and 0 %
+    before; the policy still runs (one episode per arm), so the run is otherwise the real one."""
     real, original = loop.evaluate_policy, loop.Trainer._evaluate
     now = {"step": 0}
+    solved = {"from": 200}
 
     def tracking(self, writer, episodes):  # type: ignore[no-untyped-def]
         now["step"] = self.step
         return original(self, writer, episodes)
 
     def fake(policy, arms, episodes, n_max):  # type: ignore[no-untyped-def]
-        success = 1.0 if now["step"] >= 200 else 0.0
+        success = 1.0 if now["step"] >= solved["from"] else 0.0
         return [_result(r.morphology, success) for r in real(policy, arms, 1, n_max)]
 
     monkeypatch.setattr(loop.Trainer, "_evaluate", tracking)
     monkeypatch.setattr(loop, "evaluate_policy", fake)
+    return solved
 
 
 def _done(run: Path) -> dict:
@@ -130,7 +132,7 @@ def test_a_run_stops_after_patience_qualifying_evaluations(
     done = _done(run)
     # qualifying evaluations at 200, 300 and 400: the third ends the run there
     assert done["stopped_by"] == "plateau" and done["step"] == 400
-    assert _eval_steps(run) == [100, 200, 300, 400, 400]  # the periodic ones, then the final
+    assert _eval_steps(run) == [100, 200, 300, 400]  # the final evaluation has the last step
     assert (run / EVAL_FILE).exists()
     config = json.loads((run / "config.json").read_text())
     assert config["stop_at_success"] == 0.9 and config["stop_patience"] == 3
@@ -159,18 +161,40 @@ class _KillAt(TrainHooks):
             raise _Killed
 
 
-def test_a_run_killed_mid_streak_resumes_its_count(tmp_path: Path, solved_from_200) -> None:
+@pytest.mark.parametrize(
+    ("checkpoint_every", "kill_at"),
+    [(100, 350), (250, 280)],  # resumed at 300 (an evaluation's step, count 2); at 250 (count 1)
+)
+def test_a_run_killed_mid_streak_resumes_its_count(
+    tmp_path: Path, solved_from_200, checkpoint_every: int, kill_at: int
+) -> None:
     direct, killed = tmp_path / "direct", tmp_path / "killed"
-    args = [*TINY_RUN, *STOP, "--total-steps", "2000"]
+    args = [*TINY_RUN, *STOP, "--checkpoint-every", str(checkpoint_every), "--total-steps", "2000"]
     assert train.main([*args, "--run-dir", str(direct)]) == 0
     config = train.config_from_args(train.build_parser().parse_args(args))
-    with pytest.raises(_Killed):  # past the checkpoint at 300, whose count is 2 (200, 300)
-        loop.Trainer(config, killed, progress=False, hooks=_KillAt(350)).run()
+    with pytest.raises(_Killed):  # a count lost at the resume would end the run later than 400
+        loop.Trainer(config, killed, progress=False, hooks=_KillAt(kill_at)).run()
     assert not (killed / DONE_FILE).exists()
     assert train.main(["--resume", "--run-dir", str(killed), "--no-progress"]) == 0
     assert _done(killed)["stopped_by"] == "plateau"
     assert _done(killed)["step"] == _done(direct)["step"] == 400
     assert _eval_steps(killed) == _eval_steps(direct)
+
+
+def test_the_evaluation_at_the_start_does_not_count(tmp_path: Path, solved_from_200) -> None:
+    solved_from_200["from"] = 0  # every evaluation reads 100 %, the one at step 0 too
+    run = tmp_path / "run"
+    assert train.main([*TINY_RUN, *STOP, "--eval-at-start", "--total-steps", "2000",
+                       "--run-dir", str(run)]) == 0  # fmt: skip
+    assert _done(run)["step"] == 300  # 100, 200, 300: the start (0) is not a periodic evaluation
+
+
+def test_a_rule_that_cannot_fire_is_warned_about(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "run"
+    assert train.main([*TINY_RUN, *STOP, "--total-steps", "300", "--run-dir", str(run)]) == 0
+    err = capsys.readouterr().err
+    assert "--stop-at-success can never stop this run: it makes 2 periodic evaluation(s)" in err
+    assert "--stop-at-success can never stop" in "".join(_done(run)["warnings"])
 
 
 def test_a_run_killed_after_the_rule_ended_it_goes_straight_to_its_final_evaluation(
