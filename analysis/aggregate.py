@@ -105,6 +105,9 @@ def score_matrices(
         if curves.empty:
             return ScoreSet({}, (), {}, ("no periodic success_rate rows: nothing to compare",))
         ev = curves.assign(success_rate=curves["value"].astype(float))
+        # one evaluation per step: a run that stops right after a periodic evaluation (its wall
+        # clock), or is resumed after its final one, has rows twice at that step; the last wins
+        ev = ev.drop_duplicates(["run", "morphology", "step"], keep="last")
         ev = ev.groupby(["run", "morphology"], as_index=False)["success_rate"].mean()
         ev = table.with_runs(ev)
     elif table.evals.empty:

@@ -330,3 +330,13 @@ def test_auc_scores_are_the_mean_periodic_success(tmp_path: Path, make_run) -> N
     assert np.allclose(final.scores["gru"], 0.0) and np.allclose(final.scores["mlp"], 0.0)
     with pytest.raises(ValueError, match="score must be one of"):
         aggregate.score_matrices(table, score="best")
+
+
+def test_auc_counts_an_evaluation_at_a_step_once(tmp_path: Path, make_run) -> None:
+    """A run stopped by its wall clock right after a periodic evaluation, or resumed after its
+    final one, has two evaluations at its last step: the later one counts, once."""
+    curve = [(1000, 0.0), (2000, 0.6), (2000, 0.9)]
+    make_run(tmp_path, experiment="f", stage="scratch", condition="scratch", backbone="gru",
+             seed=0, target="env4", curve=curve, evals={"env4": 0.9})  # fmt: skip
+    auc = aggregate.score_matrices(load_runs(tmp_path), score="auc")
+    assert np.allclose(auc.scores["gru"][:, 0], [100 * 0.9 / 2])
