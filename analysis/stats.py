@@ -142,9 +142,7 @@ def sample_complexity(
     if curves.empty:
         return pd.DataFrame(columns=cols)
     runs = table.runs.set_index("run")
-    total = runs["total_steps"]
-    if "steps_done" in runs:  # (a runs table from before the column: the budget only)
-        total = runs["steps_done"].where(runs["steps_done"].notna(), total)
+    total = runs["steps_done"].where(runs["steps_done"].notna(), runs["total_steps"])
     clock = _evaluation_clock(table)
     rows = []
     for run, r in curves.groupby("run", sort=True):
