@@ -45,6 +45,7 @@ METRICS_FILE = "metrics.csv"
 EVAL_FILE = "eval.csv"
 CHECKPOINT_FILE = "checkpoint.pt"
 DONE_FILE = "done.json"
+AGENT_FILE = "agent.pt"  # a finished run's agent file (morph.export), where no checkpoint is kept
 TENSORBOARD_DIR = "tb"
 WANDB_ID_FILE = "wandb_id.txt"
 

@@ -6,6 +6,8 @@ Example::
     python -m morph.sweep baselines/e_backbones.yaml --executor ray --address auto
     python -m morph.sweep baselines/d_domain_randomisation.yaml --dry-run
     python -m morph.sweep baselines/a_transfer_2+4_to_3.yaml --size cpu-morph --where seed=0
+    python -m morph.sweep baselines/a_transfer_2+4_to_3.yaml --size cpu-morph \
+        --restore-from docs/results/runs   # a new machine: the collected runs count as done
 
 Exit status: 0 when every run of the sweep (with ``--where``, every selected run) is done, 1 when
 some failed or were skipped, 2 for a bad YAML or bad arguments.
@@ -22,6 +24,7 @@ from morph.cli import HelpFormatter
 from morph.sweep.executors import EXECUTORS, make_executor
 from morph.sweep.index import INDEX_CSV, STATUS_DONE
 from morph.sweep.load import load_sweep
+from morph.sweep.restore import RESTORED, restore
 from morph.sweep.runner import plan, run_sweep, summarise
 from morph.sweep.schema import DEFAULT_SIZE
 from morph.sweep.select import parse_where, select
@@ -83,6 +86,15 @@ def build_parser() -> argparse.ArgumentParser:
         "different keys all apply), and the runs they start from, e.g. --where backbone=gnn "
         "--where seed=0 (default: every run)",
     )
+    p.add_argument(
+        "--restore-from",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="first copy the sweep's runs finished in DIR (a folder written by python -m "
+        "morph.sweep.collect, e.g. docs/results/runs) into --root where it lacks them, so they "
+        "count as done (morph/sweep/restore.py; default: restore nothing)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -102,6 +114,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.workers is not None and args.workers < 1:
         print(f"error: --workers must be >= 1; got {args.workers}", file=sys.stderr)
         return 2
+    if args.restore_from is not None:
+        try:
+            restored = restore(sweep, args.root, args.restore_from, only=only, dry_run=args.dry_run)
+        except FileNotFoundError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        verb = "would restore" if args.dry_run else "restored"
+        count = sum(r.action == RESTORED for r in restored)
+        print(f"{verb} {count} finished run(s) from {args.restore_from}")
+        for r in restored:
+            if r.action != RESTORED:
+                print(f"  {r.run_id}: {r.action}")
     if args.dry_run:
         planned = plan(sweep, args.root, retry_failed=args.retry_failed, only=only)
         for p in planned:

@@ -4,8 +4,13 @@ For every run under ``ROOT`` that has finished (``done.json``), copy its small a
 same relative place under ``--out`` (``config.json``, ``metrics.csv``, ``eval.csv``, ``done.json``,
 ``sweep.json``) and write its policy-only weights, ``policy.pt`` (:mod:`morph.export`): what
 ``python -m analysis.report`` needs to rebuild every figure and table, and an agent to start from,
-without the checkpoints and replay buffers. Runs already collected with the same ``done.json``
-are left as they are, so the command can run after every finished run.
+without the checkpoints and replay buffers. A run that another run of the root's sweeps starts
+from (its ``init_from`` in ``ROOT/<experiment>/index.json``) also gets its agent file,
+``agent.pt`` (the critics, their targets and the temperature as well), so that a sweep on a new
+machine can restore it (``python -m morph.sweep ... --restore-from``, :mod:`morph.sweep.restore`)
+and still start its fine-tunes. Runs already collected with the same ``done.json`` (and the
+agent file where one is wanted) are left as they are, so the command can run after every
+finished run.
 """
 
 from __future__ import annotations
@@ -17,7 +22,15 @@ from pathlib import Path
 
 from morph.cli import HelpFormatter
 from morph.export import export_policy
-from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE, DONE_FILE, EVAL_FILE, METRICS_FILE
+from morph.run_dir import (
+    AGENT_FILE,
+    CHECKPOINT_FILE,
+    CONFIG_FILE,
+    DONE_FILE,
+    EVAL_FILE,
+    METRICS_FILE,
+)
+from morph.sweep.index import INDEX_JSON, read_index
 
 ARTIFACTS: tuple[str, ...] = (CONFIG_FILE, METRICS_FILE, EVAL_FILE, DONE_FILE, "sweep.json")
 """The files copied from each finished run (those present)."""
@@ -26,22 +39,39 @@ POLICY_FILE: str = "policy.pt"
 """The policy-only weights written beside them."""
 
 
+def init_sources(root: Path) -> set[str]:
+    """The run ids that runs of the sweeps under ``root`` start from (their ``init_from``)."""
+    return {
+        rec.init_from
+        for index in sorted(root.glob(f"*/{INDEX_JSON}"))
+        for rec in read_index(index)
+        if rec.init_from
+    }
+
+
 def collect(root: Path, out: Path) -> list[Path]:
     """Collect every finished run under ``root`` into ``out``; returns the run dirs written."""
     if not root.is_dir():
         raise FileNotFoundError(f"{root} is not a directory of runs")
+    sources = init_sources(root)
     written = []
     for done in sorted(root.rglob(DONE_FILE)):
         run = done.parent
-        dest = out / run.relative_to(root)
-        if (dest / DONE_FILE).exists() and (dest / DONE_FILE).read_bytes() == done.read_bytes():
+        rel = run.relative_to(root)
+        dest = out / rel
+        checkpoint = run / CHECKPOINT_FILE
+        wants_agent = rel.as_posix() in sources and checkpoint.exists()
+        same = (dest / DONE_FILE).exists() and (dest / DONE_FILE).read_bytes() == done.read_bytes()
+        if same and (not wants_agent or (dest / AGENT_FILE).exists()):
             continue
         dest.mkdir(parents=True, exist_ok=True)
         for name in ARTIFACTS:
             if (run / name).exists():
                 shutil.copy2(run / name, dest / name)
-        if (run / CHECKPOINT_FILE).exists():
-            export_policy(run / CHECKPOINT_FILE, dest / POLICY_FILE)
+        if checkpoint.exists():
+            export_policy(checkpoint, dest / POLICY_FILE)
+        if wants_agent:
+            export_policy(checkpoint, dest / AGENT_FILE, with_critics=True)
         written.append(dest)
     return written
 

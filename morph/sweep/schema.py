@@ -302,11 +302,16 @@ class RunSpec:
         return Path(root) / self.run_id
 
     def checkpoint_arg(self, root: Path) -> str | None:
-        """The ``--init-from`` value: the dependency's checkpoint or the given path."""
-        from morph.run_dir import CHECKPOINT_FILE
+        """The ``--init-from`` value: the dependency's checkpoint, else its agent file where only
+        that is there (a run restored from collected results, :mod:`morph.sweep.restore`), or
+        the given path."""
+        from morph.run_dir import AGENT_FILE, CHECKPOINT_FILE
 
         if self.init_kind == "run" and self.init_from is not None:
-            return str(Path(root) / self.init_from / CHECKPOINT_FILE)
+            source = Path(root) / self.init_from
+            if not (source / CHECKPOINT_FILE).exists() and (source / AGENT_FILE).exists():
+                return str(source / AGENT_FILE)
+            return str(source / CHECKPOINT_FILE)
         return self.init_from
 
     def command_args(self, root: Path, *, resume: bool = False) -> list[str]:
