@@ -114,6 +114,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.workers is not None and args.workers < 1:
         print(f"error: --workers must be >= 1; got {args.workers}", file=sys.stderr)
         return 2
+    to_restore: set[str] = set()  # a dry run's restorable runs (a real run has copied them)
     if args.restore_from is not None:
         try:
             restored = restore(sweep, args.root, args.restore_from, only=only, dry_run=args.dry_run)
@@ -126,16 +127,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         for r in restored:
             if r.action != RESTORED:
                 print(f"  {r.run_id}: {r.action}")
+            elif args.dry_run:
+                to_restore.add(r.run_id)
     if args.dry_run:
         planned = plan(sweep, args.root, retry_failed=args.retry_failed, only=only)
         for p in planned:
             if only is not None and p.spec.run_id not in only:
                 continue
-            action = ("resume" if p.resume else "run") if p.due else p.record.status
+            due_here = p.due and p.spec.run_id not in to_restore
+            action = ("resume" if p.resume else "run") if due_here else p.record.status
+            action = "restore" if p.spec.run_id in to_restore else action
             print(f"{action:8s} {p.spec.run_id}")
-            if p.due:
+            if due_here:
                 print(f"         python -m {p.spec.program} {' '.join(p.record.args)}")
-        due = sum(p.due for p in planned)
+        due = sum(p.due and p.spec.run_id not in to_restore for p in planned)
         shown = len(planned) if only is None else len(only)
         chosen = "" if only is None else f" selected of {len(planned)}"
         print(

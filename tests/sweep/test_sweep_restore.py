@@ -160,3 +160,19 @@ def test_restore_from_a_missing_folder_is_a_clear_cli_error(
                  "--restore-from", str(missing)]) == 2  # fmt: skip
     err = capsys.readouterr().err
     assert f"--restore-from {missing} is not a directory" in err and "morph.sweep.collect" in err
+
+
+def test_cli_dry_run_shows_what_would_be_restored_and_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    yaml_path = fake_yaml(tmp_path, seeds="[0]")
+    sweep = load_sweep(yaml_path)
+    pre = next(s for s in sweep.runs if s.stage == "pretrain")
+    results, root = tmp_path / "results", tmp_path / "runs"
+    _fake_done(results, pre.run_id, agent=True)
+    assert main([str(yaml_path), "--root", str(root), "--restore-from", str(results),
+                 "--dry-run"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "would restore 1 finished run(s)" in out
+    assert f"restore  {pre.run_id}" in out and "2 to run, 1 not" in out
+    assert not root.exists()
