@@ -24,6 +24,7 @@ from morph.sac import losses, networks, state
 from morph.sac.alpha import Alpha, make_alpha
 from morph.sac.config import SACConfig
 from morph.sac.distributions import deterministic_action, sample_masked_tanh_gaussian
+from morph.sac.fused import make_fused_step
 from morph.sac.networks import FINETUNE_MODES, Networks
 from morph.sac.polyak import polyak_update
 from morph.sac.precision import matmul_precision
@@ -106,6 +107,7 @@ class SACAgent:
         compile_ = torch.compile if config.compile else (lambda f, **_: f)
         self._critic_terms = compile_(critic_terms, dynamic=False)
         self._actor_terms = compile_(actor_terms, dynamic=False)
+        self._fused_step = make_fused_step(self.nets, config) if config.fused else None
 
     @property
     def actor(self) -> nn.Module:
@@ -210,6 +212,8 @@ class SACAgent:
         noise_next = self._noise(batch)  # [B, N] drawn first, as critic_loss draws it
         noise_pi = self._noise(batch)  # [B, N] then the actor loss's
         alpha = self.alpha.per_sample(batch.group)  # [B]
+        if self._fused_step is not None:
+            return self._fused_update(batch, noise_next, noise_pi, alpha)
         with matmul_precision(self.config.matmul_precision):
             with timer.section("critic"):
                 critic = self._critic_terms(batch, noise_next, alpha)
@@ -233,6 +237,31 @@ class SACAgent:
             alpha_loss=alpha_loss,
             entropy=(-log_prob / n_real.to(log_prob.dtype)).mean(),
             q_mean=critic.q_mean,
+        )
+
+    def _fused_update(
+        self, batch: Batch, noise_next: torch.Tensor, noise_pi: torch.Tensor, alpha: torch.Tensor
+    ) -> UpdateStats:
+        """:meth:`update` with ``sac.fused``: the critic step, actor step and target update as
+        one call (:mod:`morph.sac.fused`), then the temperature step."""
+        assert self._fused_step is not None
+        polyak = (self.num_updates + 1) % self.config.target_update_interval == 0
+        with matmul_precision(self.config.matmul_precision), self.timer.section("fused step"):
+            terms = self._fused_step(
+                batch, noise_next, noise_pi, alpha, polyak,
+                self.actor_optimizer, self.critic_optimizer,
+            )  # fmt: skip
+        with self.timer.section("temperature"):
+            n_real = batch.mask.sum(dim=-1)  # [B]
+            alpha_loss = self.alpha.update(terms.log_prob, n_real, batch.group)
+        self.num_updates += 1
+        return UpdateStats(
+            critic_loss=terms.critic_loss,
+            actor_loss=terms.actor_loss,
+            alpha=self.alpha.values().clone(),
+            alpha_loss=alpha_loss,
+            entropy=(-terms.log_prob / n_real.to(terms.log_prob.dtype)).mean(),
+            q_mean=terms.q_mean,
         )
 
     def _step(

@@ -169,6 +169,14 @@ class SACConfig:
     runs of backbones that gain from it (``--compile`` auto: the gru), and records the choice in
     the run's config so that a resumed run keeps it."""
 
+    fused: bool = False
+    """Run the critic step, the actor step and the target update as one pure tensor program
+    (:mod:`morph.sac.fused`: gradients by ``torch.func``, Adam and Polyak as in-place arithmetic
+    on the same parameters and optimiser state), so that with ``compile`` the whole step is one
+    ``torch.compile`` graph instead of two graphs with autograd and the optimisers between them.
+    The same update to rounding; checkpoints of either path resume on the other. Only with
+    ``critic_mode="polyak"``."""
+
     def __post_init__(self) -> None:
         _check_real("gamma", self.gamma)
         if not 0.0 <= self.gamma < 1.0:
@@ -217,6 +225,11 @@ class SACConfig:
             raise ValueError(
                 "critic_mode='crossq' does not support compile=true (its critics switch between "
                 "training and evaluation mode within an update): use --no-compile"
+            )
+        if self.critic_mode == "crossq" and self.fused:
+            raise ValueError(
+                "critic_mode='crossq' does not support fused=true (its critics switch between "
+                "training and evaluation mode within an update): use critic_mode='polyak'"
             )
         _check_real("huber_delta", self.huber_delta)
         if not self.huber_delta > 0.0:

@@ -37,7 +37,13 @@ LOOP_SECTIONS: tuple[str, ...] = ("env", "act", "buffer add", "buffer sample")
 column order."""
 
 
-UPDATE_SECTIONS: tuple[str, ...] = ("critic", "actor", "temperature", "target update")
+UPDATE_SECTIONS: tuple[str, ...] = (
+    "critic",
+    "actor",
+    "fused step",
+    "temperature",
+    "target update",
+)
 """Sections timed inside :meth:`morph.sac.SACAgent.update`."""
 
 
@@ -69,6 +75,9 @@ class Case:
     """``SACConfig.matmul_precision`` (morph only)."""
     compile: bool = False
     """``SACConfig.compile`` (morph only)."""
+    fused: bool = False
+    """``SACConfig.fused`` (morph only): critic step, actor step and target update as one
+    call (``fused step``), one compiled graph with ``compile``."""
     envs: tuple[str, ...] = (BENCH_ENV,)
     """Training morphologies (morph only; SB3 always trains on :data:`BENCH_ENV`)."""
     overrides: tuple[str, ...] = ()
@@ -92,6 +101,8 @@ class Case:
             parts.append({"medium": "bf16", "high": "tf32"}[self.precision])
         if self.compile:
             parts.append("compiled")
+        if self.fused:
+            parts.append("fused")
         if self.envs != (BENCH_ENV,):
             parts.append("+".join(self.envs))
         return " ".join(parts)
@@ -108,6 +119,10 @@ def default_cases(args: argparse.Namespace) -> list[Case]:
             cases.append(Case.of(name, compile=True))
         if args.bf16 and args.compile:
             cases.append(Case.of(name, precision="medium", compile=True))
+        if args.fused:
+            cases.append(Case.of(name, compile=True, fused=True))
+        if args.fused and args.bf16:
+            cases.append(Case.of(name, precision="medium", compile=True, fused=True))
     if "mlp" in args.backbones:
         cases += [Case("mlp", arms=k) for k in args.arms if k != 1]
     return cases
@@ -138,6 +153,7 @@ def morph_train_config(
             "updates_per_step=1.0",
             f"matmul_precision={case.precision}",
             f"compile={str(case.compile).lower()}",
+            f"fused={str(case.fused).lower()}",
         ),
         # SB3's network: the mlp's critic without the LayerNorm of its default preset.
         backbone_overrides=(*(MLP_AS_SB3 if case.backbone == "mlp" else ()), *case.overrides),

@@ -11,6 +11,8 @@ Run ``python -m morph.bench train`` (``--help`` for every option)::
     --bf16                                  extra rows with SACConfig.matmul_precision="medium"
     --compile                               extra rows with SACConfig.compile=True (and with
                                             both, given both flags)
+    --fused                                 extra rows with SACConfig.fused=True, compiled (and
+                                            in bf16 too, with --bf16)
     --repeats 3 --threads 1 --device cpu --json PATH
     --scaling                               env steps/s as N grows and as morphologies mix
     --memory                                peak RSS of a default training run, bytes/transition
@@ -29,8 +31,8 @@ arm-step): the same work per transition.
 Printed per row: env steps/s after the first update (the median over the repeats; the rows of one
 repeat run back to back, so SB3 and morph share the machine's load), the ratio to SB3, and for
 morph the time per env step split into env, act, buffer add, buffer sample and the update's
-sections (critic, actor, temperature, target update, rest of the update), beside a floor: the bare
-forward+backward time of the same networks at the same batch (actor fwd+bwd + 2 x critic fwd+bwd,
+sections (critic and actor, or the fused step; temperature, target update, rest of the
+update), beside a floor: the bare forward+backward time of the same networks at the same batch (actor fwd+bwd + 2 x critic fwd+bwd,
 :func:`morph.bench.backbones.bench_case`), and the wall time of the first update (which includes
 ``torch.compile``'s compilation in ``--compile`` rows). Per backbone, the GEMM floor of one update
 (:func:`morph.bench.train.floors.update_gemm_floor_ms`, :mod:`morph.bench.gemm`: its matrix
@@ -122,6 +124,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--bf16", action="store_true", help="extra rows with matmul_precision=medium")
     p.add_argument("--compile", action="store_true", help="extra rows with SACConfig.compile")
+    p.add_argument(
+        "--fused",
+        action="store_true",
+        help="extra rows with SACConfig.fused and compile: the whole step one compiled graph",
+    )
     p.add_argument("--repeats", type=int, default=3, help="interleaved repeats (medians reported)")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (0: keep)")
     p.add_argument("--device", default="cpu", help="cpu or cuda")

@@ -1,0 +1,152 @@
+"""``sac.fused``: the whole step as one function is the plain update, to rounding.
+
+The fused step (:mod:`morph.sac.fused`) differentiates with ``torch.func`` and writes Adam and
+Polyak as tensor arithmetic, so it is checked against the plain update, per backbone and with the
+options that change the step (clipping, a target interval, per-group temperatures, a frozen
+trunk); its optimiser state against ``torch.optim.Adam``'s (a checkpoint resumes on either path);
+and its compiled form against its eager one.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import pytest
+import torch
+
+from morph.sac import SACAgent, SACConfig
+
+from .helpers import BACKBONE_CASES, SPEC, LinkMLPBackbone, make_batch
+
+MIXED = [1, 2, 4, 3, 2, 4, 1, 3]
+CLOSE = {"rtol": 1e-4, "atol": 2e-5}
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _tensors(agent: SACAgent) -> list[torch.Tensor]:
+    """Every network weight and the temperature.
+
+    Attention's key bias is left out of ``in_proj_bias`` (its query and value parts kept): the
+    softmax is invariant to it, so its gradient is zero up to rounding, and Adam, which divides
+    by the gradient's running magnitude, turns that rounding into steps of about ``lr`` whose
+    sign either path may draw.
+    """
+    nets = (agent.actor, agent.critics, agent.target_critics)
+    out = []
+    for module in nets:
+        for name, t in module.state_dict().items():
+            if name.endswith("in_proj_bias"):
+                d = t.shape[0] // 3
+                t = torch.cat((t[:d], t[2 * d :]))
+            out.append(t)
+    return [*out, agent.alpha.values()]
+
+
+def _pair(backbone: object, preset: str, **fields: object) -> tuple[SACAgent, SACAgent]:
+    plain, fused = (
+        SACAgent(backbone, SPEC, preset, SACConfig(fused=flag, **fields), num_groups=2, seed=3)  # type: ignore[arg-type]
+        for flag in (False, True)
+    )
+    return plain, fused
+
+
+def _assert_close(a: SACAgent, b: SACAgent) -> None:
+    for x, y in zip(_tensors(a), _tensors(b), strict=True):
+        torch.testing.assert_close(y, x, **CLOSE)
+
+
+@pytest.mark.parametrize("case", BACKBONE_CASES, ids=lambda c: getattr(c[0], "name", c[0]))
+def test_fused_update_is_the_plain_update_to_rounding(case: tuple[object, str]) -> None:
+    plain, fused = _pair(*case, tau=0.1, alpha_mode="auto-per-group")
+    for step in range(3):
+        batch = make_batch(MIXED, seed=step, group=[0, 1] * 4)
+        a, b = plain.update(batch).to_floats()[0], fused.update(batch).to_floats()[0]
+        for key in a:
+            assert b[key] == pytest.approx(a[key], **{"rel": 1e-4, "abs": 2e-5}), key
+    _assert_close(plain, fused)
+    assert fused.num_updates == plain.num_updates == 3
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [{"max_grad_norm": 0.05}, {"target_update_interval": 2, "tau": 0.2}],
+    ids=["clipped", "every-second-target-update"],
+)
+def test_fused_update_follows_clipping_and_the_target_interval(fields: dict) -> None:
+    plain, fused = _pair(LinkMLPBackbone, "default", **fields)
+    targets_before = [t.clone() for t in fused.target_critics.state_dict().values()]
+    for step in range(3):
+        batch = make_batch(MIXED, seed=10 + step)
+        plain.update(batch)
+        fused.update(batch)
+        if step == 0 and "target_update_interval" in fields:  # no target update after update 1
+            after = fused.target_critics.state_dict().values()
+            for t0, t in zip(targets_before, after, strict=True):
+                assert torch.equal(t0, t)
+    _assert_close(plain, fused)
+
+
+def test_fused_update_leaves_frozen_parameters_alone() -> None:
+    plain, fused = _pair(LinkMLPBackbone, "default")
+    for agent in (plain, fused):
+        agent.set_finetune_mode("heads")
+    frozen = {k: v.clone() for k, v in fused.actor.trunk.state_dict().items()}
+    for step in range(2):
+        batch = make_batch(MIXED, seed=20 + step)
+        plain.update(batch)
+        fused.update(batch)
+    for key, value in fused.actor.trunk.state_dict().items():
+        assert torch.equal(value, frozen[key])
+    _assert_close(plain, fused)
+
+
+def test_fused_state_resumes_on_either_path() -> None:
+    batches = [make_batch(MIXED, seed=30 + i) for i in range(4)]
+    through = SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(fused=True), seed=4)
+    for batch in batches:
+        through.update(batch)
+    for second in (True, False):  # two fused updates, then two on the fused or the plain path
+        first = SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(fused=True), seed=4)
+        for batch in batches[:2]:
+            first.update(batch)
+        saved = first.state_dict()
+        step = saved["critic_optimizer"]["state"][0]["step"]
+        assert step.dtype == torch.float32 and float(step) == 2.0  # torch.optim.Adam's layout
+        resumed = SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(fused=second), seed=99)
+        resumed.load_state_dict(saved)
+        for batch in batches[2:]:
+            resumed.update(batch)
+        if second:
+            for x, y in zip(_tensors(through), _tensors(resumed), strict=True):
+                assert torch.equal(x, y)
+        else:
+            _assert_close(through, resumed)
+
+
+def test_compiled_fused_update_equals_eager_within_tolerance(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Dynamo capture of torch.func and the in-place optimiser arithmetic, with the "aot_eager"
+    # backend as in test_update.py (inductor's code generation: `morph.bench train --fused`).
+    monkeypatch.setattr(torch, "compile", functools.partial(torch.compile, backend="aot_eager"))
+    agents = [
+        SACAgent(LinkMLPBackbone, SPEC, "tiny", SACConfig(fused=True, compile=flag), seed=6)
+        for flag in (False, True)
+    ]
+    for step in range(2):
+        batch = make_batch(MIXED, seed=40 + step)
+        for agent in agents:
+            agent.update(batch)
+    _assert_close(*agents)
+
+
+def test_fused_rejects_crossq() -> None:
+    with pytest.raises(ValueError, match="critic_mode='crossq' does not support fused=true"):
+        SACConfig(fused=True, critic_mode="crossq")
