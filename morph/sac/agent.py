@@ -246,14 +246,17 @@ class SACAgent:
         one call (:mod:`morph.sac.fused`), then the temperature step."""
         assert self._fused_step is not None
         polyak = (self.num_updates + 1) % self.config.target_update_interval == 0
+        temperature = self.alpha.fusable()
         with matmul_precision(self.config.matmul_precision), self.timer.section("fused step"):
             terms = self._fused_step(
                 batch, noise_next, noise_pi, alpha, polyak,
-                self.actor_optimizer, self.critic_optimizer,
+                self.actor_optimizer, self.critic_optimizer, temperature,
             )  # fmt: skip
-        with self.timer.section("temperature"):
-            n_real = batch.mask.sum(dim=-1)  # [B]
-            alpha_loss = self.alpha.update(terms.log_prob, n_real, batch.group)
+        n_real = batch.mask.sum(dim=-1)  # [B]
+        alpha_loss = terms.alpha_loss
+        if temperature is None:
+            with self.timer.section("temperature"):
+                alpha_loss = self.alpha.update(terms.log_prob, n_real, batch.group)
         self.num_updates += 1
         return UpdateStats(
             critic_loss=terms.critic_loss,

@@ -28,13 +28,23 @@ from __future__ import annotations
 import copy
 import math
 from abc import ABC, abstractmethod
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from torch import nn
 
 from morph.sac.config import SACConfig
 from morph.sac.losses import temperature_loss
+
+
+class Temperature(NamedTuple):
+    """A shared learned temperature that the fused step (:mod:`morph.sac.fused`) steps itself:
+    its ``[1, 1]`` log alpha, the plain :class:`torch.optim.Adam` holding its state, and the
+    target entropy per joint."""
+
+    log_alpha: torch.Tensor  # [1, 1]
+    optimizer: torch.optim.Optimizer
+    target_entropy_per_joint: float
 
 
 class Alpha(ABC):
@@ -65,6 +75,11 @@ class Alpha(ABC):
         self, log_prob: torch.Tensor, n_real: torch.Tensor, group: torch.Tensor
     ) -> torch.Tensor | None:
         """One temperature step from the actor's ``log_prob [B]``; returns the loss (or None)."""
+
+    def fusable(self) -> Temperature | None:
+        """What the fused step (:mod:`morph.sac.fused`) needs to take this temperature's step
+        itself, or ``None`` where :meth:`update` must take it (fixed, per-group)."""
+        return None
 
     @abstractmethod
     def state_dict(self) -> dict[str, Any]:
@@ -185,6 +200,11 @@ class AutoAlpha(Alpha):
         with torch.no_grad():
             self._table.weight.copy_(values.to(self._table.weight)[:, None])
         self.optimizer.state.clear()
+
+    def fusable(self) -> Temperature | None:
+        if self.per_group:
+            return None
+        return Temperature(self._table.weight, self.optimizer, self.target_entropy_per_joint)
 
     def update(
         self, log_prob: torch.Tensor, n_real: torch.Tensor, group: torch.Tensor

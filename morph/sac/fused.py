@@ -13,8 +13,10 @@ What it computes is the plain update's, to rounding: the actor loss reads the cr
 their step, its gradient reaches the actor's parameters only, gradient clipping
 (``sac.max_grad_norm``) is :func:`torch.nn.utils.clip_grad_norm_`'s, and the Adam arithmetic is
 :class:`torch.optim.Adam`'s (no weight decay, no AMSGrad), on the same state tensors, so a
-checkpoint written by either path resumes on the other. The temperature step stays outside (its
-optimiser may be ``SparseAdam``), after the function, as in the plain update.
+checkpoint written by either path resumes on the other. A shared learned temperature
+(``alpha_mode="auto-shared"``, plain Adam) is stepped in the same function, after the actor; a
+per-group one (``SparseAdam``, which moves only the rows a batch touched) keeps its own step,
+after the function, as in the plain update.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from torch import nn
 
 from morph.buffer import Batch
 from morph.sac import losses
+from morph.sac.alpha import Temperature
 from morph.sac.config import SACConfig
 from morph.sac.networks import Networks
 
@@ -38,6 +41,7 @@ class FusedTerms(NamedTuple):
     q_mean: torch.Tensor  # []
     actor_loss: torch.Tensor  # []
     log_prob: torch.Tensor  # [B] the actor's sample, for the temperature step
+    alpha_loss: torch.Tensor | None  # [] when the step took the temperature's, else None
 
 
 class _Losses(nn.Module):
@@ -129,16 +133,17 @@ def _adam_step(adam: _Adam, grads: Sequence[torch.Tensor]) -> None:
 
 FusedStep = Callable[
     [Batch, torch.Tensor, torch.Tensor, torch.Tensor, bool, torch.optim.Optimizer,
-     torch.optim.Optimizer],
+     torch.optim.Optimizer, Temperature | None],
     FusedTerms,
 ]  # fmt: skip
 """``(batch, noise_next [B, N], noise_pi [B, N], alpha [B], polyak, actor_optimizer,
-critic_optimizer) -> FusedTerms``."""
+critic_optimizer, temperature) -> FusedTerms``."""
 
 
 def make_fused_step(nets: Networks, config: SACConfig) -> FusedStep:
-    """The fused critic step, actor step and (when ``polyak``) target update of ``nets``,
-    compiled with ``torch.compile`` when ``config.compile``.
+    """The fused critic step, actor step, (when ``polyak``) target update and (given a
+    :class:`Temperature`) temperature step of ``nets``, compiled with ``torch.compile`` when
+    ``config.compile``. A per-group temperature (``SparseAdam``) is left to its own step.
 
     The optimisers are arguments and their parameter lists and state are read at every call, so
     rebuilt optimisers (a fine-tune mode) and loaded state dicts (a resume) are followed.
@@ -169,6 +174,8 @@ def make_fused_step(nets: Networks, config: SACConfig) -> FusedStep:
         polyak: bool,
         actor_adam: _Adam,
         critic_adam: _Adam,
+        temp_adam: _Adam | None,
+        per_joint: float,
     ) -> FusedTerms:
         grads, critic = grads_of("critic", batch, noise_next, alpha, critic_adam)
         with torch.no_grad():
@@ -182,9 +189,22 @@ def make_fused_step(nets: Networks, config: SACConfig) -> FusedStep:
                     p for c in nets.target_critics for p in c.parameters()
                 ]
                 torch._foreach_lerp_(target, online, config.tau)
+        log_prob = actor.log_prob.detach()  # [B]
+        alpha_loss = None
+        if temp_adam is not None:
+            n_real = batch.mask.sum(dim=-1)  # [B]
+
+            def temperature(weights: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+                loss = losses.temperature_loss(weights["t"][0, 0], log_prob, n_real, per_joint)
+                return loss, loss.detach()
+
+            weights = dict(zip(temp_adam.names, temp_adam.params, strict=True))
+            grads, alpha_loss = torch.func.grad(temperature, has_aux=True)(weights)
+            with torch.no_grad():
+                _adam_step(temp_adam, [grads[k] for k in temp_adam.names])
         return FusedTerms(
-            critic.loss.detach(), critic.q_mean.detach(), actor.loss.detach(),
-            actor.log_prob.detach(),
+            critic.loss.detach(), critic.q_mean.detach(), actor.loss.detach(), log_prob,
+            alpha_loss,
         )  # fmt: skip
 
     compiled = torch.compile(step, dynamic=False) if config.compile else step
@@ -197,11 +217,19 @@ def make_fused_step(nets: Networks, config: SACConfig) -> FusedStep:
         polyak: bool,
         actor_optimizer: torch.optim.Optimizer,
         critic_optimizer: torch.optim.Optimizer,
+        temperature: Temperature | None,
     ) -> FusedTerms:
         actor_adam, critic_adam = _adam(actor_optimizer, names), _adam(critic_optimizer, names)
-        return compiled(batch, noise_next, noise_pi, alpha, polyak, actor_adam, critic_adam)
+        temp_adam, per_joint = None, 0.0
+        if temperature is not None:
+            temp_adam = _adam(temperature.optimizer, {id(temperature.log_alpha): "t"})
+            per_joint = temperature.target_entropy_per_joint
+        return compiled(
+            batch, noise_next, noise_pi, alpha, polyak, actor_adam, critic_adam, temp_adam,
+            per_joint,
+        )  # fmt: skip
 
     return run
 
 
-__all__ = ["FusedTerms", "make_fused_step"]
+__all__ = ["FusedStep", "FusedTerms", "make_fused_step"]

@@ -74,6 +74,24 @@ def test_fused_update_is_the_plain_update_to_rounding(case: tuple[object, str]) 
     assert fused.num_updates == plain.num_updates == 3
 
 
+@pytest.mark.parametrize("alpha_mode", ["auto-shared", "auto-per-group", "fixed"])
+def test_fused_update_steps_every_kind_of_temperature(alpha_mode: str) -> None:
+    # auto-shared: stepped inside the fused function; the others by their own update
+    plain, fused = _pair(LinkMLPBackbone, "default", alpha_mode=alpha_mode)
+    for step in range(3):
+        batch = make_batch(MIXED, seed=50 + step, group=[0, 1] * 4)
+        a, b = plain.update(batch), fused.update(batch)
+        if alpha_mode == "fixed":
+            assert a.alpha_loss is None and b.alpha_loss is None
+        else:
+            assert b.alpha_loss is not None and a.alpha_loss is not None
+            torch.testing.assert_close(b.alpha_loss, a.alpha_loss, **CLOSE)
+    torch.testing.assert_close(fused.alpha.values(), plain.alpha.values(), **CLOSE)
+    if alpha_mode != "fixed":
+        assert not torch.equal(fused.alpha.values(), torch.full((2,), 1.0))  # it moved
+    _assert_close(plain, fused)
+
+
 @pytest.mark.parametrize(
     "fields",
     [{"max_grad_norm": 0.05}, {"target_update_interval": 2, "tau": 0.2}],
