@@ -129,6 +129,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         if not crossq and auto_compile(values["backbone"], total_steps, values["device"]):
             # Recorded in the run's config, so that a resumed or extended run keeps the decision.
             derived.append(("sac.compile", "true"))
+            if not any(o.partition("=")[0].strip() == "fused" for o in sac_over):
+                # the whole step one compiled graph (morph/sac/fused.py): the same update
+                derived.append(("sac.fused", "true"))
     tags = []
     for item in args.tags:
         key, eq, value = item.partition("=")

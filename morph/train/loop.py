@@ -407,9 +407,10 @@ class Trainer:
                 flush=True,
             )
         if self.sac_config.compile:
+            whole = " as one graph (sac.fused)" if self.sac_config.fused else ""
             print(
-                "morph.train: the SAC update is compiled with torch.compile (--no-compile turns "
-                "it off); the first update takes up to a minute",
+                f"morph.train: the SAC update is compiled with torch.compile{whole} (--no-compile "
+                "turns it off); the first update takes up to a minute",
                 flush=True,
             )
         warnings = run_warnings(cfg, self.sac_config, self.layout.num_envs)  # main prints them

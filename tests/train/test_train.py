@@ -354,8 +354,8 @@ def _sac_overrides(*argv: str) -> tuple[str, ...]:
 def test_auto_compile_is_a_derived_value_not_a_user_override(with_compiler) -> None:
     config = train.config_from_args(train.build_parser().parse_args(["--backbone", "gru"]))
     assert config.sac_overrides == ()
-    assert config.derived == (("sac.compile", "true"),)
-    assert config.to_json()["derived"] == {"sac.compile": "true"}
+    assert config.derived == (("sac.compile", "true"), ("sac.fused", "true"))
+    assert config.to_json()["derived"] == {"sac.compile": "true", "sac.fused": "true"}
     assert TrainConfig.from_json(config.to_json()) == config  # a resume keeps the decision
     with pytest.raises(ValueError, match="must be sac.FIELD or backbone.FIELD"):
         TrainConfig(derived=(("compile", "true"),))
@@ -387,6 +387,12 @@ def test_explicit_compile_choices_win(with_compiler, capsys) -> None:
     assert _sac_overrides("--backbone", "gru", "--no-compile") == ("compile=false",)
     assert _sac_overrides("--backbone", "mlp", "--compile") == ("compile=true",)
     assert _sac_overrides("--backbone", "gru", "--set", "sac.compile=false") == ("compile=false",)
+    # the fused step comes with an automatic compile, unless the run says otherwise
+    assert _sac_overrides("--backbone", "gru") == ("compile=true", "fused=true")
+    assert _sac_overrides("--backbone", "gru", "--set", "sac.fused=false") == (
+        "fused=false",
+        "compile=true",
+    )
     with pytest.raises(ValueError, match="give one of them"):
         _sac_overrides("--backbone", "gru", "--compile", "--set", "sac.compile=true")
 
@@ -411,7 +417,7 @@ def test_a_resumed_run_keeps_its_compile_decision(
     run = tmp_path / "run"
     assert _train(tmp_path, "--backbone", "gru", "--total-steps", "200", "--run-dir", str(run)) == 0
     saved = json.loads((run / CONFIG_FILE).read_text())
-    assert saved["derived"] == {"sac.compile": "true"}
+    assert saved["derived"] == {"sac.compile": "true", "sac.fused": "true"}
     assert not any("compile" in o for o in saved["sac_overrides"])
     assert "update is compiled" in capsys.readouterr().out
     monkeypatch.setattr(train_cli, "AUTO_COMPILE_MIN_STEPS", 10**9)
