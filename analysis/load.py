@@ -83,6 +83,11 @@ LOGGING_FIELDS: tuple[str, ...] = (
 """:class:`morph.config.TrainConfig` fields that change what a run records, never what it learns
 (a resume is exact whatever the checkpoint schedule), so they do not split a group."""
 
+SAME_UPDATE_SAC_FIELDS: tuple[str, ...] = ("fused",)
+"""``SACConfig`` fields that change how the update is computed, never what it computes (to
+rounding: ``tests/sac/test_fused.py``), so they do not split a group: runs from before
+``morph.train`` derived ``sac.fused`` and runs after it are seeds of one group."""
+
 SEED_TAGS: tuple[str, ...] = ("seed",)
 """Tags that vary between the seeds of one group (a sweep tags every run with its seed)."""
 
@@ -270,7 +275,7 @@ def _network_key(config: Mapping[str, Any]) -> dict[str, Any] | None:
 def _effective(given: object, derived: Mapping[str, Any], scope: str) -> list[str]:
     """The ``FIELD=VALUE`` overrides a run applied in ``scope`` (``sac``, ``backbone``): its own,
     then the derived ones (``config.json``'s ``derived``, e.g. ``--compile`` auto), the last
-    value of a field winning, sorted; so a run that chose ``compile=true`` and one for which
+    value of a field winning, without :data:`SAME_UPDATE_SAC_FIELDS`, sorted; so a run that chose ``compile=true`` and one for which
     ``morph.train`` chose it, and runs written before ``derived`` existed, compare equal."""
     values: dict[str, str] = {}
     items = [str(o) for o in given] if isinstance(given, list) else []
@@ -278,6 +283,9 @@ def _effective(given: object, derived: Mapping[str, Any], scope: str) -> list[st
     for item in items:
         name, _, value = item.partition("=")
         values[name.strip()] = value.strip()
+    if scope == "sac":
+        for name in SAME_UPDATE_SAC_FIELDS:
+            values.pop(name, None)
     return sorted(f"{k}={v}" for k, v in values.items())
 
 

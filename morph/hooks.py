@@ -36,9 +36,16 @@ entered when ``sac.her_future_k > 0``; its own stores are part of it)."""
 UPDATE_LOOP_SECTIONS: tuple[str, ...] = ("buffer sample", "update")
 """Sections of each gradient update the loop runs: drawing the batch, then the agent's update."""
 
-AGENT_SECTIONS: tuple[str, ...] = ("critic", "actor", "temperature", "target update")
+AGENT_SECTIONS: tuple[str, ...] = (
+    "critic",
+    "actor",
+    "fused step",
+    "temperature",
+    "target update",
+)
 """Sections inside :meth:`morph.sac.SACAgent.update` (the last only on the updates that step the
-Polyak targets)."""
+Polyak targets; with ``sac.fused``, ``fused step`` in place of the critic, actor and target
+sections, and of the temperature where the fused step takes it)."""
 
 _NULL_CONTEXT = contextlib.nullcontext()
 

@@ -244,7 +244,7 @@ class SACConfig:
             )
         if self.token_units not in TOKEN_UNITS:
             raise ValueError(f"token_units must be one of {TOKEN_UNITS}; got {self.token_units!r}")
-        for name in ("compile", "backup_entropy"):
+        for name in ("compile", "backup_entropy", "fused"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool; got {getattr(self, name)!r}")
 

@@ -88,10 +88,15 @@ def _adam(optimizer: torch.optim.Optimizer, names: dict[int, str]) -> _Adam:
     if group.get("weight_decay", 0) or group.get("amsgrad", False) or group.get("maximize"):
         raise ValueError("sac.fused implements plain Adam: no weight_decay, amsgrad or maximize")
     params: list[torch.Tensor] = list(group["params"])
+    # where torch.optim.Adam keeps ``step``: on the parameter's device for the fused and the
+    # capturable implementations, else on the CPU (in float64 under a float64 default dtype)
+    on_device = group.get("fused") or group.get("capturable")
+    dtype = torch.float64 if torch.get_default_dtype() == torch.float64 else torch.float32
     for p in params:
         st = optimizer.state[p]
         if not st:
-            st["step"] = torch.zeros((), dtype=torch.float32, device=p.device)
+            step_dtype = torch.float32 if group.get("fused") else dtype
+            st["step"] = torch.zeros((), dtype=step_dtype, device=p.device if on_device else "cpu")
             st["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
             st["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
     states = [optimizer.state[p] for p in params]
@@ -154,6 +159,13 @@ def make_fused_step(nets: Networks, config: SACConfig) -> FusedStep:
             "(CrossQ switches its critics between training and evaluation mode within an update)"
         )
     module = _Losses(nets, config)
+    buffers = [name for name, _ in module.named_buffers()]
+    if buffers:
+        raise ValueError(
+            f"sac.fused needs networks without buffers; these have {buffers[:3]} (batch "
+            "renormalisation's running statistics, which torch.func cannot update in place): "
+            "set sac.fused=false, or backbone.critic_batch_renorm=false"
+        )
     names = {id(p): name for name, p in module.named_parameters()}
 
     def grads_of(
@@ -207,7 +219,16 @@ def make_fused_step(nets: Networks, config: SACConfig) -> FusedStep:
             alpha_loss,
         )  # fmt: skip
 
-    compiled = torch.compile(step, dynamic=False) if config.compile else step
+    def step_without_outer_graph(*args: Any) -> FusedTerms:
+        # torch.func.grad differentiates inside regardless; outside it nothing needs a graph
+        with torch.no_grad():
+            return step(*args)
+
+    compiled = (
+        torch.compile(step_without_outer_graph, dynamic=False)
+        if config.compile
+        else step_without_outer_graph
+    )
 
     def run(
         batch: Batch,

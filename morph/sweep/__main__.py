@@ -21,12 +21,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from morph.cli import HelpFormatter
+from morph.run_dir import AGENT_FILE, CHECKPOINT_FILE
 from morph.sweep.executors import EXECUTORS, make_executor
 from morph.sweep.index import INDEX_CSV, STATUS_DONE
 from morph.sweep.load import load_sweep
 from morph.sweep.restore import RESTORED, restore
 from morph.sweep.runner import plan, run_sweep, summarise
-from morph.sweep.schema import DEFAULT_SIZE
+from morph.sweep.schema import DEFAULT_SIZE, RunSpec
 from morph.sweep.select import parse_where, select
 
 DEFAULT_ROOT: str = "runs"
@@ -118,7 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.restore_from is not None:
         try:
             restored = restore(sweep, args.root, args.restore_from, only=only, dry_run=args.dry_run)
-        except FileNotFoundError as err:
+        except OSError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
         verb = "would restore" if args.dry_run else "restored"
@@ -139,7 +140,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             action = "restore" if p.spec.run_id in to_restore else action
             print(f"{action:8s} {p.spec.run_id}")
             if due_here:
-                print(f"         python -m {p.spec.program} {' '.join(p.record.args)}")
+                args_ = _as_restored(p.record.args, p.spec, to_restore, args)
+                print(f"         python -m {p.spec.program} {' '.join(args_)}")
         due = sum(p.due and p.spec.run_id not in to_restore for p in planned)
         shown = len(planned) if only is None else len(only)
         chosen = "" if only is None else f" selected of {len(planned)}"
@@ -178,6 +180,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             first = rec.error.splitlines()[0] if rec.error else rec.note
             print(f"  {rec.status}: {rec.run_id}: {first}", file=sys.stderr)
     return 0 if counts.get(STATUS_DONE, 0) == len(records) else 1
+
+
+def _as_restored(
+    argv: list[str], spec: RunSpec, to_restore: set[str], args: argparse.Namespace
+) -> list[str]:
+    """A dry run's command line as the real run would have it: a fine-tune whose source is to be
+    restored with its agent file starts from that file (:meth:`RunSpec.checkpoint_arg`)."""
+    if spec.init_kind != "run" or spec.init_from not in to_restore:
+        return argv
+    if not (args.restore_from / spec.init_from / AGENT_FILE).exists():
+        return argv
+    source = args.root.absolute() / spec.init_from
+    old, new = str(source / CHECKPOINT_FILE), str(source / AGENT_FILE)
+    return [new if a == old else a for a in argv]
 
 
 if __name__ == "__main__":

@@ -70,6 +70,10 @@ def collect(root: Path, out: Path) -> list[Path]:
                 shutil.copy2(run / name, dest / name)
         if checkpoint.exists():
             export_policy(checkpoint, dest / POLICY_FILE)
+        else:  # a run restored from collected results (morph.sweep.restore): its files as they are
+            for name in (POLICY_FILE, AGENT_FILE):
+                if (run / name).exists():
+                    shutil.copy2(run / name, dest / name)
         if wants_agent:
             export_policy(checkpoint, dest / AGENT_FILE, with_critics=True)
         written.append(dest)

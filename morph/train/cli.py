@@ -129,7 +129,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         if not crossq and auto_compile(values["backbone"], total_steps, values["device"]):
             # Recorded in the run's config, so that a resumed or extended run keeps the decision.
             derived.append(("sac.compile", "true"))
-            if not any(o.partition("=")[0].strip() == "fused" for o in sac_over):
+            renorm = any("critic_batch_renorm=true" in o.replace(" ", "") for o in bb_over)
+            if not renorm and not any(o.partition("=")[0].strip() == "fused" for o in sac_over):
                 # the whole step one compiled graph (morph/sac/fused.py): the same update
                 derived.append(("sac.fused", "true"))
     tags = []

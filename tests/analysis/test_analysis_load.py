@@ -136,6 +136,13 @@ def test_a_derived_override_groups_with_the_same_override_given() -> None:
     assert group_key(old) == group_key(new) == group_key(chosen)
     eager = {"backbone": "gru", "seed": 3, "sac_overrides": ["compile=false"]}
     assert group_key(eager) != group_key(new)
+    # the fused step computes the same update: runs with and without it are seeds of one group
+    derived = {"sac.compile": "true", "sac.fused": "true"}
+    fused = {"backbone": "gru", "seed": 4, "sac_overrides": [], "derived": derived}
+    assert group_key(fused) == group_key(new)
+    assert group_key({**eager, "sac_overrides": ["compile=false", "fused=true"]}) == group_key(
+        eager
+    )
 
 
 def test_a_run_from_before_recipes_groups_with_the_sac_recipe() -> None:

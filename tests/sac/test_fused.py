@@ -9,11 +9,13 @@ and its compiled form against its eager one.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import pytest
 import torch
 
+from morph.backbones import get_backbone
 from morph.sac import SACAgent, SACConfig
 
 from .helpers import BACKBONE_CASES, SPEC, LinkMLPBackbone, make_batch
@@ -64,7 +66,7 @@ def _assert_close(a: SACAgent, b: SACAgent) -> None:
 
 @pytest.mark.parametrize("case", BACKBONE_CASES, ids=lambda c: getattr(c[0], "name", c[0]))
 def test_fused_update_is_the_plain_update_to_rounding(case: tuple[object, str]) -> None:
-    plain, fused = _pair(*case, tau=0.1, alpha_mode="auto-per-group")
+    plain, fused = _pair(*case, tau=0.1)  # the shared temperature: stepped inside too
     for step in range(3):
         batch = make_batch(MIXED, seed=step, group=[0, 1] * 4)
         a, b = plain.update(batch).to_floats()[0], fused.update(batch).to_floats()[0]
@@ -111,10 +113,11 @@ def test_fused_update_follows_clipping_and_the_target_interval(fields: dict) -> 
     _assert_close(plain, fused)
 
 
-def test_fused_update_leaves_frozen_parameters_alone() -> None:
-    plain, fused = _pair(LinkMLPBackbone, "default")
+@pytest.mark.parametrize("mode", ["heads", "frozen-trunk"])
+def test_fused_update_leaves_frozen_parameters_alone(mode: str) -> None:
+    plain, fused = _pair(LinkMLPBackbone, "default", tau=0.1)
     for agent in (plain, fused):
-        agent.set_finetune_mode("heads")
+        agent.set_finetune_mode(mode)
     frozen = {k: v.clone() for k, v in fused.actor.trunk.state_dict().items()}
     for step in range(2):
         batch = make_batch(MIXED, seed=20 + step)
@@ -148,12 +151,33 @@ def test_fused_state_resumes_on_either_path() -> None:
             _assert_close(through, resumed)
 
 
-def test_compiled_fused_update_equals_eager_within_tolerance(
+def test_a_plain_state_resumes_on_the_fused_path() -> None:
+    batches = [make_batch(MIXED, seed=60 + i) for i in range(4)]
+    through = SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(tau=0.1), seed=4)
+    first = SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(tau=0.1), seed=4)
+    for batch in batches:
+        through.update(batch)
+    for batch in batches[:2]:
+        first.update(batch)
+    resumed = SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(tau=0.1, fused=True), seed=99)
+    resumed.load_state_dict(first.state_dict())  # Adam state made by torch.optim.Adam
+    for batch in batches[2:]:
+        resumed.update(batch)
+    _assert_close(through, resumed)
+    # and the fused path keeps each optimiser's own layout of ``step``
+    for opt in (resumed.critic_optimizer, resumed.alpha.optimizer):
+        step = next(iter(opt.state.values()))["step"]
+        assert step.dtype == torch.float32 and step.device.type == "cpu" and float(step) == 4.0
+
+
+def test_compiled_fused_update_is_one_graph_and_equals_eager(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    # Dynamo capture of torch.func and the in-place optimiser arithmetic, with the "aot_eager"
-    # backend as in test_update.py (inductor's code generation: `morph.bench train --fused`).
-    monkeypatch.setattr(torch, "compile", functools.partial(torch.compile, backend="aot_eager"))
+    # Dynamo capture of torch.func and the in-place optimiser arithmetic as ONE graph
+    # (fullgraph: a graph break is an error), with the "aot_eager" backend as in
+    # test_update.py (inductor's code generation: `morph.bench train --fused`).
+    compile_ = functools.partial(torch.compile, backend="aot_eager", fullgraph=True)
+    monkeypatch.setattr(torch, "compile", compile_)
     agents = [
         SACAgent(LinkMLPBackbone, SPEC, "tiny", SACConfig(fused=True, compile=flag), seed=6)
         for flag in (False, True)
@@ -165,6 +189,12 @@ def test_compiled_fused_update_equals_eager_within_tolerance(
     _assert_close(*agents)
 
 
-def test_fused_rejects_crossq() -> None:
+def test_fused_rejects_crossq_networks_with_buffers_and_non_bools() -> None:
     with pytest.raises(ValueError, match="critic_mode='crossq' does not support fused=true"):
         SACConfig(fused=True, critic_mode="crossq")
+    with pytest.raises(ValueError, match="fused must be a bool"):
+        SACConfig(fused="false")  # type: ignore[arg-type]
+    tiny = get_backbone("mlp").presets["tiny"]
+    renorm = dataclasses.replace(tiny, critic_layer_norm=False, critic_batch_renorm=True)  # type: ignore[type-var]
+    with pytest.raises(ValueError, match="sac.fused needs networks without buffers"):
+        SACAgent("mlp", SPEC, renorm, SACConfig(fused=True), seed=0)

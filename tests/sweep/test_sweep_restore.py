@@ -175,4 +175,47 @@ def test_cli_dry_run_shows_what_would_be_restored_and_writes_nothing(
     out = capsys.readouterr().out
     assert "would restore 1 finished run(s)" in out
     assert f"restore  {pre.run_id}" in out and "2 to run, 1 not" in out
+    # the fine-tune's command as the real run will have it: from the restored agent file
+    assert f"--init-from {root.absolute() / pre.run_id / AGENT_FILE}" in out
     assert not root.exists()
+
+
+def test_a_source_whose_dependent_is_unfinished_here_needs_its_agent_file(tmp_path: Path) -> None:
+    sweep = load_sweep(fake_yaml(tmp_path, seeds="[0]"))
+    pre = next(s for s in sweep.runs if s.stage == "pretrain")
+    ft = next(s for s in sweep.runs if s.init_from == pre.run_id)
+    results, root = tmp_path / "results", tmp_path / "runs"
+    _fake_done(results, pre.run_id, agent=False)
+    _fake_done(results, ft.run_id, agent=False)
+    (root / ft.run_id).mkdir(parents=True)  # here, the fine-tune was interrupted: it resumes,
+    (root / ft.run_id / CHECKPOINT_FILE).write_bytes(b"x")  # so it still needs its source
+    actions = {r.run_id: r.action for r in restore(sweep, root, results)}
+    assert actions[pre.run_id] == MISSING_AGENT and actions[ft.run_id] == PRESENT
+    assert not (root / pre.run_id).exists()
+
+
+def test_failed_runs_locked_runs_and_interrupted_restores(tmp_path: Path) -> None:
+    from morph.run_lock import RunLock
+    from morph.sweep.jobs import ERROR_FILE
+
+    sweep = load_sweep(fake_yaml(tmp_path, seeds="[0, 1, 2]"))
+    pre = {s.tags["seed"]: s for s in sweep.runs if s.stage == "pretrain"}
+    results, root = tmp_path / "results", tmp_path / "runs"
+    for seed in pre:
+        _fake_done(results, pre[seed].run_id, agent=True)
+    failed, locked, crashed = (root / pre[k].run_id for k in ("0", "1", "2"))
+    failed.mkdir(parents=True)
+    (failed / ERROR_FILE).write_text("exit code 3")
+    locked.mkdir(parents=True)
+    crashed.mkdir(parents=True)
+    (crashed / RESTORED_FILE).write_text("{}")  # a restore killed before its done.json
+    (crashed / CONFIG_FILE).write_text("{}")
+    with RunLock(locked):  # another sweep is starting this run
+        actions = {r.run_id: r.action for r in restore(sweep, root, results)}
+    assert actions == {
+        pre["0"].run_id: PRESENT,
+        pre["1"].run_id: PRESENT,
+        pre["2"].run_id: RESTORED,
+    }
+    assert not (failed / DONE_FILE).exists() and not (locked / DONE_FILE).exists()
+    assert (crashed / DONE_FILE).read_text() == '{"step": 300}'

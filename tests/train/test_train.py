@@ -393,6 +393,8 @@ def test_explicit_compile_choices_win(with_compiler, capsys) -> None:
         "fused=false",
         "compile=true",
     )
+    renorm = ("--set", "backbone.critic_batch_renorm=true")  # buffers: no fused step
+    assert _sac_overrides("--backbone", "gru", *renorm) == ("compile=true",)
     with pytest.raises(ValueError, match="give one of them"):
         _sac_overrides("--backbone", "gru", "--compile", "--set", "sac.compile=true")
 
