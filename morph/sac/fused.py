@@ -73,7 +73,7 @@ class _Adam(NamedTuple):
     names: list[str]  # each parameter's name in :class:`_Losses`
     exp_avgs: list[torch.Tensor]
     exp_avg_sqs: list[torch.Tensor]
-    steps: list[torch.Tensor]  # [] float32 each, as torch.optim.Adam keeps them
+    steps: list[torch.Tensor]  # [] each, on the device and in the dtype torch.optim.Adam uses
     lr: float
     betas: tuple[float, float]
     eps: float

@@ -16,7 +16,7 @@ from morph.bench import __main__ as dispatcher
 from morph.bench import train as train_bench
 from morph.bench.timing import SectionTimer
 from morph.hooks import AGENT_SECTIONS, NULL_TIMER
-from morph.sac import SACAgent
+from morph.sac import SACAgent, SACConfig
 
 MIXED = [1, 2, 4, 3, 2, 4, 1, 3]
 
@@ -35,11 +35,16 @@ def test_section_labels_cost_nothing_unless_a_timer_is_set():
     assert NULL_TIMER.section("critic") is NULL_TIMER.section("actor")  # one shared no-op
     timer = agent.timer = SectionTimer()
     agent.update(make_batch(MIXED, seed=0))
-    assert set(timer.seconds) == set(AGENT_SECTIONS)
+    assert set(timer.seconds) == set(AGENT_SECTIONS) - {"fused step"}
     assert all(v > 0 for v in timer.seconds.values())
     assert all(n == 1 for n in timer.calls.values())
     timer.reset()
     assert not timer.seconds
+    # the fused step times as one section (its temperature and target update inside it)
+    fused = SACAgent(LinkMLPBackbone, SPEC, config=SACConfig(fused=True), seed=0)
+    fused.timer = timer
+    fused.update(make_batch(MIXED, seed=0))
+    assert set(timer.seconds) == {"fused step"} and timer.calls["fused step"] == 1
 
 
 # ---------------------------------------------------------------- the benchmark CLI
