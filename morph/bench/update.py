@@ -16,10 +16,11 @@ import time.
 machine hits every case alike), and prints each case's median and its ratio to the first case::
 
     python -m morph.bench update --n-max 3 --threads 1 --compare gru gnn gnn:smp \
-        transformer,layers=1 gru,compile
+        transformer,layers=1 gru,compile gru,compile,fused
 
 A CASE is ``backbone[:preset]`` followed by comma-separated ``FIELD=VALUE`` overrides of the
-preset, and ``compile`` for a compiled update.
+preset, ``compile`` for a compiled update and ``fused`` for the whole step as one function
+(``SACConfig.fused``; one compiled graph with ``compile``).
 """
 
 from __future__ import annotations
@@ -104,12 +105,19 @@ def _summary(name: str, times: list[float]) -> str:
 
 
 def build_agent(
-    args: argparse.Namespace, backbone: str, preset: str, overrides: Sequence[str], compile_: bool
+    args: argparse.Namespace,
+    backbone: str,
+    preset: str,
+    overrides: Sequence[str],
+    compile_: bool,
+    fused: bool = False,
 ) -> SACAgent:
     """The agent of one measurement: ``backbone``'s ``preset`` with ``overrides``, at the batch
     size, link count, temperature mode and device of ``args``."""
     spec = BackboneSpec(token_dim=TOKEN_DIM, global_dim=GLOBAL_DIM, n_max=args.n_max)
-    config = SACConfig(batch_size=args.batch_size, alpha_mode=args.alpha_mode, compile=compile_)
+    config = SACConfig(
+        batch_size=args.batch_size, alpha_mode=args.alpha_mode, compile=compile_, fused=fused
+    )
     backbone_config = apply_overrides(
         get_backbone(backbone).presets[preset], list(overrides), "backbone"
     )
@@ -124,7 +132,7 @@ def measure(args: argparse.Namespace) -> list[str]:
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
-    agent = build_agent(args, args.backbone, args.preset, args.overrides, args.compile)
+    agent = build_agent(args, args.backbone, args.preset, args.overrides, args.compile, args.fused)
     batch = synthetic_batch(args.batch_size, args.n_max, device=device, min_links=args.min_links)
     obs = synthetic_batch(
         args.num_envs, args.n_max, seed=1, device=device, min_links=args.min_links
@@ -132,7 +140,7 @@ def measure(args: argparse.Namespace) -> list[str]:
     counts = agent.parameter_counts()
     lines = [
         f"{args.backbone}/{args.preset}{''.join(' ' + o for o in args.overrides)}"
-        f"{' compiled' if args.compile else ''} on {device} ({torch.get_num_threads()} threads), "
+        f"{' compiled' if args.compile else ''}{' fused' if args.fused else ''} on {device} ({torch.get_num_threads()} threads), "
         f"batch {args.batch_size}, n_max {args.n_max}, links {args.min_links}-{args.n_max}, "
         f"actor {counts['actor']} / critic "
         f"{counts['critic']} parameters"
@@ -155,26 +163,30 @@ def measure(args: argparse.Namespace) -> list[str]:
 
 @dataclass(frozen=True)
 class Case:
-    """One agent of ``--compare``: a backbone preset, its overrides, compiled or not."""
+    """One agent of ``--compare``: a backbone preset, its overrides, compiled or not, fused or
+    not."""
 
     backbone: str
     preset: str
     overrides: tuple[str, ...]
     compile: bool
+    fused: bool = False
 
     @property
     def label(self) -> str:
-        """``backbone:preset`` then the overrides and ``compile``, as written on the command line."""
-        extras = [*self.overrides, *(["compile"] if self.compile else [])]
+        """``backbone:preset`` then the overrides, ``compile`` and ``fused``, as written on the
+        command line."""
+        flags = [name for name, on in (("compile", self.compile), ("fused", self.fused)) if on]
+        extras = [*self.overrides, *flags]
         return ",".join([f"{self.backbone}:{self.preset}", *extras])
 
 
 def parse_case(text: str) -> Case:
-    """A :class:`Case` from ``backbone[:preset][,FIELD=VALUE...][,compile]``.
+    """A :class:`Case` from ``backbone[:preset][,FIELD=VALUE...][,compile][,fused]``.
 
     Raises:
         ValueError: for an unknown backbone or preset, a token that is neither ``FIELD=VALUE``
-            nor ``compile``, or an override the preset refuses.
+            nor ``compile`` nor ``fused``, or an override the preset refuses.
     """
     head, *tokens = text.split(",")
     backbone, _, preset = head.partition(":")
@@ -185,14 +197,16 @@ def parse_case(text: str) -> Case:
             f"case {text!r}: backbone {backbone!r} has no preset {preset!r}; presets: "
             f"{', '.join(presets)}"
         )
-    bad = [t for t in tokens if t != "compile" and "=" not in t]
+    flags = ("compile", "fused")
+    bad = [t for t in tokens if t not in flags and "=" not in t]
     if bad:
         raise ValueError(
-            f"case {text!r}: expected FIELD=VALUE or 'compile' after the backbone; got {bad[0]!r}"
+            f"case {text!r}: expected FIELD=VALUE, 'compile' or 'fused' after the backbone; got "
+            f"{bad[0]!r}"
         )
-    overrides = tuple(t for t in tokens if t != "compile")
+    overrides = tuple(t for t in tokens if t not in flags)
     apply_overrides(presets[preset], list(overrides), "backbone")
-    return Case(backbone, preset, overrides, "compile" in tokens)
+    return Case(backbone, preset, overrides, "compile" in tokens, "fused" in tokens)
 
 
 def compare(args: argparse.Namespace) -> list[str]:
@@ -203,7 +217,9 @@ def compare(args: argparse.Namespace) -> list[str]:
     batch = synthetic_batch(args.batch_size, args.n_max, device=device, min_links=args.min_links)
     agents = []
     for case in args.compare:
-        agent = build_agent(args, case.backbone, case.preset, case.overrides, case.compile)
+        agent = build_agent(
+            args, case.backbone, case.preset, case.overrides, case.compile, case.fused
+        )
         time_calls(partial(agent.update, batch), warmup=args.warmup, repeats=0, device=device)
         agents.append(agent)
     times: list[list[float]] = [[] for _ in agents]
@@ -272,12 +288,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="torch.compile the update (SACConfig.compile; the warm-up calls compile it)",
     )
     p.add_argument(
+        "--fused",
+        action="store_true",
+        help="the whole step as one function (SACConfig.fused; one compiled graph with --compile)",
+    )
+    p.add_argument(
         "--compare",
         nargs="+",
         metavar="CASE",
         default=None,
         help="time these agents' updates in interleaved rounds instead of --backbone's: "
-        "backbone[:preset][,FIELD=VALUE...][,compile], e.g. gnn:smp or transformer,layers=1 "
+        "backbone[:preset][,FIELD=VALUE...][,compile][,fused], e.g. gnn:smp or "
+        "transformer,layers=1 or gru,compile,fused "
         "(default: none, time --backbone)",
     )
     p.add_argument(

@@ -94,7 +94,7 @@ def test_compare_times_every_case_against_the_first(capsys: pytest.CaptureFixtur
     [
         ("lstm", "unknown backbone 'lstm'"),
         ("gnn:huge", "has no preset 'huge'"),
-        ("gnn,fast", "expected FIELD=VALUE or 'compile'"),
+        ("gnn,fast", "expected FIELD=VALUE, 'compile' or 'fused'"),
         ("gnn,no_such_field=1", "no_such_field"),
     ],
 )
@@ -113,3 +113,6 @@ def test_parse_case_reads_preset_overrides_and_compile() -> None:
     )  # fmt: skip
     assert case.label == "transformer:tiny,layers=2,compile"
     assert update_bench.parse_case("gru").label == "gru:default"
+    fused = update_bench.parse_case("mlp:tiny,fused,compile")
+    assert (fused.compile, fused.fused, fused.label) == (True, True, "mlp:tiny,compile,fused")
+    assert not case.fused
