@@ -175,7 +175,8 @@ class SACConfig:
     on the same parameters and optimiser state), so that with ``compile`` the whole step is one
     ``torch.compile`` graph instead of two graphs with autograd and the optimisers between them.
     The same update to rounding; checkpoints of either path resume on the other. Only with
-    ``critic_mode="polyak"``."""
+    ``critic_mode="polyak"`` and networks without buffers. Without ``compile`` it is slower than
+    the plain update (``torch.func``'s per-call overhead), so it is meant compiled."""
 
     def __post_init__(self) -> None:
         _check_real("gamma", self.gamma)
