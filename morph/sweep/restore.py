@@ -35,7 +35,7 @@ RESTORED_FILE: str = "restored.json"
 
 RESTORED: str = "restored"
 MISSING_AGENT: str = "not restored: no agent file for the runs that start from it"
-PRESENT: str = "not restored: the root has this run (finished, interrupted or in use)"
+PRESENT: str = "not restored: the root has an attempt of this run (interrupted, failed or in use)"
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,8 @@ def restore(
         dry_run: say what would be done; write nothing.
 
     Returns:
-        One entry per selected run finished under ``results``, in sweep order.
+        One entry per selected run finished under ``results`` and not done in ``root``, in
+        sweep order.
 
     Raises:
         FileNotFoundError: ``results`` is not a directory.
@@ -125,8 +126,8 @@ def restore(
         if only is not None and spec.run_id not in only:
             continue
         src, dest = results / spec.run_id, spec.run_dir(root)
-        if not (src / DONE_FILE).exists():
-            continue
+        if not (src / DONE_FILE).exists() or (dest / DONE_FILE).exists():
+            continue  # nothing to restore, or done here already (said by the plan)
         if spec.run_id in missing:
             out.append(Restored(spec.run_id, MISSING_AGENT))
         elif spec.run_id not in restoring or (not dry_run and not _copy(src, dest)):

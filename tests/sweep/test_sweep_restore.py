@@ -143,7 +143,8 @@ def test_restore_rules_sources_without_agent_files_present_runs_and_dry_runs(
     # the fine-tune of seed 1 starts from the restored agent file
     ft1 = next(s for s in sweep.runs if s.init_from == pre["1"].run_id)
     assert ft1.checkpoint_arg(root) == str(root / pre["1"].run_id / AGENT_FILE)
-    assert restore(sweep, root, results)[1].action == PRESENT  # a second time: nothing to do
+    again = {r.run_id: r.action for r in restore(sweep, root, results)}  # a second time:
+    assert pre["1"].run_id not in again and again[pre["2"].run_id] == PRESENT  # nothing new
 
     # a selection restores only its runs
     other = tmp_path / "other"
