@@ -127,11 +127,11 @@ def test_restore_rules_sources_without_agent_files_present_runs_and_dry_runs(
     (root / pre["2"].run_id).mkdir(parents=True)
     (root / pre["2"].run_id / CHECKPOINT_FILE).write_bytes(b"interrupted")
 
-    assert restore(sweep, root, results, dry_run=True) == restore(
-        sweep, root, results, dry_run=True
-    )
+    dry = restore(sweep, root, results, dry_run=True)
     assert not (root / pre["1"].run_id / DONE_FILE).exists()  # a dry run writes nothing
-    actions = {r.run_id: r.action for r in restore(sweep, root, results)}
+    real = restore(sweep, root, results)
+    assert dry == real  # and says what the real one does
+    actions = {r.run_id: r.action for r in real}
     assert actions == {
         pre["0"].run_id: MISSING_AGENT,
         pre["1"].run_id: RESTORED,
