@@ -240,6 +240,25 @@ class TrainConfig:
         recipe = get_recipe(self.recipe).overrides() if scope == "sac" else ()
         return (*recipe, *given, *chosen)
 
+    def backbone_config(self) -> Any:
+        """The network hyper-parameters this run builds: its backbone's :attr:`preset` with the
+        backbone :meth:`overrides` applied.
+
+        Raises:
+            ValueError: for an unknown backbone or preset, or an override the preset refuses.
+        """
+        from morph.backbones import get_backbone  # (imports torch)
+
+        backbone = get_backbone(self.backbone)
+        if self.preset not in backbone.presets:
+            raise ValueError(
+                f"backbone {self.backbone!r} has no preset {self.preset!r}; "
+                f"presets: {', '.join(backbone.presets)}"
+            )
+        return apply_overrides(
+            backbone.presets[self.preset], self.overrides("backbone"), "backbone"
+        )
+
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (tuples become lists, tags and derived values dicts)."""
         out = dataclasses.asdict(self)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from morph.backbones import get_backbone
@@ -98,3 +100,15 @@ def test_split_specs() -> None:
     assert split_specs("random:n=2-4:len=0.5-1") == ("random:n=2-4:len=0.5-1",)
     with pytest.raises(ValueError, match="stand alone"):
         split_specs("random,env1")
+
+
+def test_backbone_config_is_the_preset_with_the_overrides() -> None:
+    config = TrainConfig(backbone="gnn", preset="smp", backbone_overrides=("hidden=16",))
+    expected = dataclasses.replace(get_backbone("gnn").presets["smp"], hidden=16)
+    assert config.backbone_config() == expected
+    paper = TrainConfig(backbone="gru", recipe="paper")  # the recipe's own networks
+    assert paper.backbone_config() == get_backbone("gru").presets["paper"]
+    with pytest.raises(ValueError, match="has no preset 'nosuch'; presets: default"):
+        TrainConfig(backbone="gnn", preset="nosuch").backbone_config()
+    with pytest.raises(ValueError, match="unknown backbone field 'width'"):
+        TrainConfig(backbone="gnn", backbone_overrides=("width=3",)).backbone_config()

@@ -171,7 +171,9 @@ class Backbone(Protocol):
     compile_by_default: bool
     """True where ``torch.compile`` of the SAC update pays for itself (``docs/benchmarks.md``);
     ``morph.train`` then compiles long CPU runs of this backbone unless told otherwise
-    (``morph.train.auto_compile``)."""
+    (``morph.train.auto_compile``), and unless the run's ``Config`` has a ``static_shapes``
+    property that is False (networks whose shapes depend on the data, as the ``gnn``'s sparse
+    graph: a compiled graph breaks there and recompiles)."""
 
     @staticmethod
     def build_actor(spec: BackboneSpec, config: Any) -> nn.Module: ...

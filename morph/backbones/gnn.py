@@ -28,12 +28,14 @@ pooled state to Q; ``"sum"`` applies an MLP per node and sums the per-node value
 
 ``trunk`` is the embedding plus the shared message-passing layer (:class:`ChainEncoder`).
 
-That is ``graph="sparse"``, the default. ``graph="dense"`` computes the same function in the
+That is ``graph="sparse"``, the field's default (the formulation of checkpoints from before the
+dense one existed). ``graph="dense"``, the ``default`` and ``smp`` presets', computes the same function in the
 padded ``[B, N, H]`` layout instead (:func:`dense_chain`, :class:`DenseChainEncoder`), over
 ``[B, N, N]`` parent and child adjacencies, padded slots zeroed: for ``conv="smp"`` through
 torch-geometric's ``DenseGraphConv`` (:class:`DenseChainConv`), for ``conv="gated"`` by
 gathering each slot's parent and child (:func:`dense_neighbours`, :class:`DenseGatedChainConv`). Its shapes are static (no
-``nonzero``), so ``torch.compile`` takes the whole update as one graph.
+``nonzero``), so ``torch.compile`` takes the whole update as one graph (``morph.train``
+compiles it by default, as it does the ``gru``'s).
 """
 
 from __future__ import annotations
@@ -96,8 +98,10 @@ class GNNConfig:
     (``tests/backbones/test_gnn.py``). Sparse computes real
     links only; dense computes every slot, with static shapes in the actor and the
     ``q_aggregate="mean"`` critic (no ``nonzero``: no host synchronisation, no graph break under
-    ``torch.compile``; the ``"sum"`` critic selects the real links). Their update times are in
-    ``docs/benchmarks.md``."""
+    ``torch.compile``; the ``"sum"`` critic selects the real links). The ``default`` and ``smp``
+    presets run dense; sparse is the reference formulation (SMP's flat graph), best run with
+    ``--no-compile``: its data-dependent shapes break a compiled graph and recompile it as a
+    batch's link counts change. Their update times are in ``docs/benchmarks.md``."""
     critic_layer_norm: bool = True
     """``LayerNorm`` after every hidden ``Linear`` of the critic's Q MLP (see
     :attr:`morph.backbones.mlp.MLPConfig.critic_layer_norm` for why it is on by default)."""
@@ -105,6 +109,13 @@ class GNNConfig:
     """Batch renormalisation instead, after every hidden ``Linear`` of the critic's Q MLP: the
     critics of CrossQ (``sac.critic_mode="crossq"``), which needs it (and
     ``critic_layer_norm=false``)."""
+
+    @property
+    def static_shapes(self) -> bool:
+        """Whether the networks' tensor shapes depend only on the batch's padded shape: dense,
+        with the mean-pooled critic (the sparse graph and the ``"sum"`` critic select the real
+        links). ``morph.train`` compiles only such a ``gnn`` by default."""
+        return self.graph == "dense" and self.q_aggregate == "mean"
 
     def __post_init__(self) -> None:
         check_positive(hidden=self.hidden)
@@ -604,13 +615,15 @@ class GNNBackbone:
     name: ClassVar[str] = "gnn"
     Config: ClassVar[type] = GNNConfig
     fixed_width: ClassVar[bool] = False
-    compile_by_default: ClassVar[bool] = False
+    compile_by_default: ClassVar[bool] = True
     presets: ClassVar[dict[str, GNNConfig]] = {
         # A gated graph network of a width whose update costs about what the gru's does (the
-        # backbone comparison is at matched compute; docs/benchmarks.md has the times).
-        "default": GNNConfig(conv="gated", hidden=48, rounds=3, head_layers=1),
+        # backbone comparison is at matched compute; docs/benchmarks.md has the times). Dense:
+        # static shapes, so the compiled update is one graph (the sparse graph's per-batch
+        # nonzero breaks it and recompiles it as the link counts change).
+        "default": GNNConfig(conv="gated", hidden=48, rounds=3, head_layers=1, graph="dense"),
         # SMP-style MLP messages at hidden 64: the default until the comparison at matched compute.
-        "smp": GNNConfig(conv="smp", hidden=64, rounds=3, head_layers=1),
+        "smp": GNNConfig(conv="smp", hidden=64, rounds=3, head_layers=1, graph="dense"),
         "tiny": GNNConfig(hidden=8, rounds=2, head_layers=1),
     }
 

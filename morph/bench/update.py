@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -37,6 +38,7 @@ import torch
 
 from morph.backbones import BACKBONES, get_backbone
 from morph.backbones.base import BackboneSpec
+from morph.bench.shared_graphs import fused_graph_warning
 from morph.buffer import Batch
 from morph.cli import HelpFormatter
 from morph.config import apply_overrides
@@ -222,6 +224,12 @@ def compare(args: argparse.Namespace) -> list[str]:
         )
         time_calls(partial(agent.update, batch), warmup=args.warmup, repeats=0, device=device)
         agents.append(agent)
+    cases = zip(args.compare, agents, strict=True)
+    warning = fused_graph_warning(
+        [(c.label, a.backbone_config, c.compile and c.fused) for c, a in cases]
+    )
+    if warning is not None:
+        print(warning, file=sys.stderr)
     times: list[list[float]] = [[] for _ in agents]
     for _ in range(args.rounds):
         for agent, acc in zip(agents, times, strict=True):

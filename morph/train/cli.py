@@ -10,6 +10,7 @@ until a run starts, so ``--help`` is quick.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import shutil
 import sys
@@ -129,9 +130,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         if not crossq and auto_compile(values["backbone"], total_steps, values["device"]):
             # Recorded in the run's config, so that a resumed or extended run keeps the decision.
             derived.append(("sac.compile", "true"))
-            renorm = any("critic_batch_renorm=true" in o.replace(" ", "") for o in bb_over)
-            if not renorm and not any(o.partition("=")[0].strip() == "fused" for o in sac_over):
-                # the whole step one compiled graph (morph/sac/fused.py): the same update
+            if not any(o.partition("=")[0].strip() == "fused" for o in sac_over):
+                # the whole step one compiled graph (morph/sac/fused.py): the same update, for
+                # networks without buffers (batch renormalisation keeps running statistics)
                 derived.append(("sac.fused", "true"))
     tags = []
     for item in args.tags:
@@ -144,13 +145,35 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         init_from = str(Path(init_from) / CHECKPOINT_FILE)
     values.update(init_from=init_from, total_steps=total_steps)
     values.setdefault("eval_at_start", init_from is not None)
-    return TrainConfig(
+    config = TrainConfig(
         **values,
         sac_overrides=tuple(sac_over),
         backbone_overrides=tuple(bb_over),
         tags=tuple(sorted(tags)),
         derived=tuple(derived),
     )
+    if derived:
+        kept = _compilable(config, derived)
+        if kept != derived:
+            config = dataclasses.replace(config, derived=tuple(kept))
+    return config
+
+
+def _compilable(config: TrainConfig, derived: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """The automatic ``derived`` choices that the run's networks allow: no compile where their
+    shapes depend on the data (a backbone config whose ``static_shapes`` is False: the graph
+    breaks and recompiles, slower than eager), no fused step where the critics keep running
+    statistics (batch renormalisation, which it refuses). All of them where the backbone config
+    does not resolve (the Trainer reports why)."""
+    try:
+        networks = config.backbone_config()
+    except ValueError:
+        return derived
+    if not getattr(networks, "static_shapes", True):
+        return [d for d in derived if d[0] not in ("sac.compile", "sac.fused")]
+    if getattr(networks, "critic_batch_renorm", False):
+        return [d for d in derived if d[0] != "sac.fused"]
+    return derived
 
 
 AUTO_COMPILE_MIN_STEPS: int = 20_000

@@ -103,17 +103,9 @@ class Trainer:
         self.progress = progress
         self.hooks = hooks if hooks is not None else NULL_HOOKS
         """Sections and callbacks of the loop (:mod:`morph.hooks`); by default they do nothing."""
-        backbone = get_backbone(config.backbone)
-        if config.preset not in backbone.presets:
-            raise ValueError(
-                f"backbone {config.backbone!r} has no preset {config.preset!r}; "
-                f"presets: {', '.join(backbone.presets)}"
-            )
+        self.backbone_config = config.backbone_config()
         self.sac_config = finetune_sac_config(
             apply_overrides(SACConfig(), config.overrides("sac"), "sac"), config
-        )
-        self.backbone_config = apply_overrides(
-            backbone.presets[config.preset], config.overrides("backbone"), "backbone"
         )
         init = None
         if config.init_from is not None:
@@ -141,7 +133,7 @@ class Trainer:
         """Radians per unit of the policy's actions."""
         self.spec = BackboneSpec(data.token_dim, data.global_dim, data.n_max)
         self.agent = SACAgent(
-            backbone,
+            get_backbone(config.backbone),
             self.spec,
             self.backbone_config,
             self.sac_config,

@@ -13,6 +13,7 @@ from morph.backbones.gnn import (
     GRAPH_MODES,
     ChainConv,
     DenseChainConv,
+    DenseGatedChainConv,
     GatedChainConv,
     GNNBackbone,
     GNNConfig,
@@ -46,7 +47,7 @@ def test_chain_graph_of_single_links_has_no_edges() -> None:
     assert edge_index.shape == (2, 0) and edge_dir.shape == (0,)
 
 
-SPARSE = GNNBackbone.presets["smp"]
+SPARSE = dataclasses.replace(GNNBackbone.presets["smp"], graph="sparse")  # SMP formulation
 
 
 def test_layer_is_a_message_passing_module_shared_across_rounds() -> None:
@@ -271,11 +272,19 @@ def test_dense_and_sparse_compute_the_same_function(q_aggregate: str, conv: str)
             torch.testing.assert_close(b, a, rtol=1e-10, atol=1e-10)
 
 
-def test_the_default_layer_is_a_gated_graph_network() -> None:
-    actor = GNNBackbone.build_actor(make_spec(4), GNNBackbone.presets["default"])
-    assert isinstance(actor.trunk.conv, GatedChainConv)
-    assert isinstance(actor.trunk.conv, MessagePassing)
-    assert sum(isinstance(m, GatedChainConv) for m in actor.modules()) == 1
+def test_the_default_layer_is_a_gated_graph_network_in_the_padded_layout() -> None:
+    default = GNNBackbone.presets["default"]
+    assert default.static_shapes  # so morph.train compiles it (tests/train/test_train.py)
+    actor = GNNBackbone.build_actor(make_spec(4), default)
+    assert isinstance(actor.trunk.conv, DenseGatedChainConv)
+    assert sum(isinstance(m, DenseGatedChainConv) for m in actor.modules()) == 1
+    # its sparse formulation, a torch-geometric MessagePassing layer with the same parameters
+    sparse = GNNBackbone.build_actor(make_spec(4), dataclasses.replace(default, graph="sparse"))
+    assert isinstance(sparse.trunk.conv, GatedChainConv)
+    assert isinstance(sparse.trunk.conv, MessagePassing)
+    assert not dataclasses.replace(default, graph="sparse").static_shapes
+    assert not dataclasses.replace(default, q_aggregate="sum").static_shapes
+    assert [n for n, _ in sparse.named_parameters()] == [n for n, _ in actor.named_parameters()]
 
 
 def test_gated_round_is_parent_and_child_messages_then_a_gru_cell() -> None:

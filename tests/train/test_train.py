@@ -378,6 +378,23 @@ def test_auto_compile_decides_by_backbone_length_and_device(with_compiler) -> No
     assert train.auto_compile("no-such-backbone", 10**6, "cpu") is False
 
 
+def test_auto_compile_takes_the_gnn_only_with_static_shapes(with_compiler) -> None:
+    # the default presets run the dense graph: one compiled graph, the fused step with it
+    assert _sac_overrides("--backbone", "gnn") == ("compile=true", "fused=true")
+    assert _sac_overrides("--backbone", "gnn", "--preset", "smp") == ("compile=true", "fused=true")
+    # the sparse graph and the "sum" critic select the real links: their shapes depend on the
+    # data, so they stay eager unless the run asks for a compile
+    sparse = ("--set", "backbone.graph=sparse")
+    assert _sac_overrides("--backbone", "gnn", *sparse) == ()
+    assert _sac_overrides("--backbone", "gnn", "--set", "backbone.q_aggregate=sum") == ()
+    assert _sac_overrides("--backbone", "gnn", *sparse, "--compile") == ("compile=true",)
+    # a backbone config that does not resolve is left to the Trainer's error
+    assert _sac_overrides("--backbone", "gnn", "--preset", "nosuch") == (
+        "compile=true",
+        "fused=true",
+    )
+
+
 def test_auto_compile_needs_a_compiler(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(train_cli, "cxx_compiler", lambda: None)
     assert _sac_overrides("--backbone", "gru") == ()
@@ -393,8 +410,15 @@ def test_explicit_compile_choices_win(with_compiler, capsys) -> None:
         "fused=false",
         "compile=true",
     )
-    renorm = ("--set", "backbone.critic_batch_renorm=true")  # buffers: no fused step
+    renorm = (  # critics with buffers: no fused step
+        *("--set", "backbone.critic_batch_renorm=true"),
+        *("--set", "backbone.critic_layer_norm=false"),
+    )
     assert _sac_overrides("--backbone", "gru", *renorm) == ("compile=true",)
+    assert _sac_overrides("--backbone", "gru", "--set", "backbone.critic_batch_renorm=false") == (
+        "compile=true",
+        "fused=true",
+    )  # (the resolved config decides, not the text of the override)
     with pytest.raises(ValueError, match="give one of them"):
         _sac_overrides("--backbone", "gru", "--compile", "--set", "sac.compile=true")
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
+from typing import Any
 
 from morph.config import TrainConfig
 
@@ -89,6 +90,14 @@ class Case:
         (e.g. ``gnn:graph=sparse``), with the other ``fields`` as given."""
         name, *overrides = row.split(":")
         return cls(name, overrides=tuple(overrides), **fields)  # type: ignore[arg-type]
+
+    def backbone_config(self) -> Any:
+        """The network config of a morph row: its backbone's default preset with the
+        :attr:`overrides`."""
+        from morph.backbones import get_preset
+        from morph.config import apply_overrides
+
+        return apply_overrides(get_preset(self.backbone), list(self.overrides), "backbone")
 
     @property
     def label(self) -> str:

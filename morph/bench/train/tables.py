@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 from collections.abc import Sequence
 from typing import Any
 
+from morph.bench.shared_graphs import fused_graph_warning
 from morph.bench.train.cases import SCALING_ARMS, SCALING_LINKS, SCALING_MIXES, Case, default_cases
 from morph.bench.train.floors import floor_ms, update_gemm_floor_ms
 from morph.bench.train.machine import load_average
@@ -28,6 +30,15 @@ def _median(values: Sequence[float]) -> float:
 def throughput(args: argparse.Namespace) -> dict[str, Any]:
     """Run every case ``args.repeats`` times, interleaved; medians per case."""
     cases = default_cases(args)
+    warning = fused_graph_warning(
+        [
+            (c.label, c.backbone_config(), c.compile and c.fused)
+            for c in cases
+            if c.backbone != "sb3"
+        ]
+    )
+    if warning is not None:
+        print(warning, file=sys.stderr)
     runs: dict[str, list[dict]] = {c.label: [] for c in cases}
     loads = [load_average()]
     for repeat in range(args.repeats):
