@@ -29,7 +29,7 @@ pooled state to Q; ``"sum"`` applies an MLP per node and sums the per-node value
 ``trunk`` is the embedding plus the shared message-passing layer (:class:`ChainEncoder`).
 
 That is ``graph="sparse"``, the field's default (the formulation of checkpoints from before the
-dense one existed). ``graph="dense"``, the ``default`` and ``smp`` presets', computes the same function in the
+dense one existed). ``graph="dense"``, the ``default`` preset's, computes the same function in the
 padded ``[B, N, H]`` layout instead (:func:`dense_chain`, :class:`DenseChainEncoder`), over
 ``[B, N, N]`` parent and child adjacencies, padded slots zeroed: for ``conv="smp"`` through
 torch-geometric's ``DenseGraphConv`` (:class:`DenseChainConv`), for ``conv="gated"`` by
@@ -98,10 +98,10 @@ class GNNConfig:
     (``tests/backbones/test_gnn.py``). Sparse computes real
     links only; dense computes every slot, with static shapes in the actor and the
     ``q_aggregate="mean"`` critic (no ``nonzero``: no host synchronisation, no graph break under
-    ``torch.compile``; the ``"sum"`` critic selects the real links). The ``default`` and ``smp``
-    presets run dense; sparse is the reference formulation (SMP's flat graph), best run with
-    ``--no-compile``: its data-dependent shapes break a compiled graph and recompile it as a
-    batch's link counts change. Their update times are in ``docs/benchmarks.md``."""
+    ``torch.compile``; the ``"sum"`` critic selects the real links). The ``default`` preset
+    runs dense; sparse is the reference formulation (SMP's flat graph; the ``smp`` preset's), which
+    ``morph.train`` runs eager: its data-dependent shapes break a compiled graph and recompile it
+    as a batch's link counts change. Their update times are in ``docs/benchmarks.md``."""
     critic_layer_norm: bool = True
     """``LayerNorm`` after every hidden ``Linear`` of the critic's Q MLP (see
     :attr:`morph.backbones.mlp.MLPConfig.critic_layer_norm` for why it is on by default)."""
@@ -109,6 +109,14 @@ class GNNConfig:
     """Batch renormalisation instead, after every hidden ``Linear`` of the critic's Q MLP: the
     critics of CrossQ (``sac.critic_mode="crossq"``), which needs it (and
     ``critic_layer_norm=false``)."""
+
+    @property
+    def execution_fields(self) -> tuple[str, ...]:
+        """Fields that change how the networks compute, never their function or their
+        parameters, so weights load across them (:func:`morph.sac.state.check_compatible`):
+        ``graph`` for the gated layer, whose two forms share every parameter (the ``smp`` layer's
+        dense form splits its first message layer into ``DenseGraphConv``'s two)."""
+        return ("graph",) if self.conv == "gated" else ()
 
     @property
     def static_shapes(self) -> bool:
@@ -623,7 +631,8 @@ class GNNBackbone:
         # nonzero breaks it and recompiles it as the link counts change).
         "default": GNNConfig(conv="gated", hidden=48, rounds=3, head_layers=1, graph="dense"),
         # SMP-style MLP messages at hidden 64: the default until the comparison at matched compute.
-        "smp": GNNConfig(conv="smp", hidden=64, rounds=3, head_layers=1, graph="dense"),
+        # (sparse: SMP's own formulation; its dense form has other parameters, DenseGraphConv's)
+        "smp": GNNConfig(conv="smp", hidden=64, rounds=3, head_layers=1),
         "tiny": GNNConfig(hidden=8, rounds=2, head_layers=1),
     }
 

@@ -64,6 +64,10 @@ def check_compatible(
 ) -> None:
     """Raise ValueError unless ``state`` is of this backbone, backbone config and data spec.
 
+    The config's ``execution_fields`` (a property a backbone's ``Config`` may define, e.g. the
+    gated ``gnn``'s ``graph``) are left out of the comparison: they change how the networks
+    compute, not their function or parameters.
+
     With ``same_n_max=False`` the padded length may differ (fine-tuning or evaluating on longer
     arms: backbones whose weights do not depend on it load fine).
     """
@@ -75,6 +79,10 @@ def check_compatible(
     saved_config = state.get("backbone_config")
     if backbone_config is not None:
         saved_config = upgrade_backbone_config(saved_config, type(backbone_config))
+    execution = getattr(backbone_config, "execution_fields", ())
+    if mine is not None and isinstance(saved_config, dict):  # (how, not what, it computes)
+        mine = {k: v for k, v in mine.items() if k not in execution}
+        saved_config = {k: v for k, v in saved_config.items() if k not in execution}
     if saved_config != mine:
         raise ValueError(
             f"state has backbone config {state.get('backbone_config')}; this agent has {mine}"

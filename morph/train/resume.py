@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
@@ -89,9 +90,37 @@ def resumed_config(args: argparse.Namespace, run_dir: Path) -> TrainConfig | Non
     extending = args.total_steps is not None and args.total_steps != config.total_steps
     if (run_dir / DONE_FILE).exists() and not extending:
         return None
-    step = int(load_checkpoint(checkpoint, expected_backbone=config.backbone, mmap=True)["step"])
+    ckpt = load_checkpoint(checkpoint, expected_backbone=config.backbone, mmap=True)
+    step = int(ckpt["step"])
     num_envs = RunLayout.from_config(config).num_envs
     check_metrics_cover(run_dir / METRICS_FILE, step, config.log_every + num_envs)
     if extending:
         config = extend(run_dir, config, saved, args.total_steps)
-    return config
+    return with_recorded_networks(config, (ckpt.get("agent") or {}).get("backbone_config"))
+
+
+def with_recorded_networks(config: TrainConfig, recorded: object) -> TrainConfig:
+    """``config`` resolving to the networks a run was built with (``recorded``, the checkpoint's
+    backbone config): a derived ``backbone.FIELD`` value for every field where today's preset
+    differs (a preset changed since the run began), so the run resumes as it ran. Held in memory
+    only: ``config.json`` keeps what the run was started with."""
+    from morph.sac.state import upgrade_backbone_config  # (imports torch)
+
+    if not isinstance(recorded, dict):
+        return config
+    try:
+        today = config.backbone_config()
+    except ValueError:
+        return config  # the Trainer reports why
+    upgraded = upgrade_backbone_config(recorded, type(today)) or {}
+    now = dataclasses.asdict(today)
+    pins = [(k, v) for k, v in upgraded.items() if k in now and now[k] != v]
+    if not pins:
+        return config
+    print(
+        "morph.train: resuming with the networks the run was built with ("
+        + ", ".join(f"{k}={v}" for k, v in pins)
+        + f"; the {config.backbone} preset {config.preset!r} has changed since)"
+    )
+    derived = tuple((f"backbone.{k}", json.dumps(v)) for k, v in pins)
+    return dataclasses.replace(config, derived=(*config.derived, *derived))

@@ -158,3 +158,32 @@ def test_a_gnn_state_from_before_the_graph_field_loads() -> None:
     saved["backbone_config"] = {k: v for k, v in saved["backbone_config"].items() if k != "graph"}
     restored = SACAgent.from_state_dict(saved)  # the old message passing: graph="sparse"
     assert restored.backbone_config.graph == "sparse"
+
+
+@pytest.mark.parametrize(("saved_graph", "graph"), [("sparse", "dense"), ("dense", "sparse")])
+def test_a_gnn_state_loads_across_graph_modes(saved_graph: str, graph: str) -> None:
+    """``graph`` is an execution field: the same function and parameters, so a checkpoint of
+    either graph resumes and fine-tunes in the other; a real difference is still refused."""
+    from morph.backbones import get_backbone
+
+    tiny = dataclasses.replace(get_backbone("gnn").presets["tiny"], conv="gated")
+    saved_agent = SACAgent("gnn", SPEC, dataclasses.replace(tiny, graph=saved_graph), seed=0)
+    saved = _through_bytes(saved_agent.state_dict())
+    agent = SACAgent("gnn", SPEC, dataclasses.replace(tiny, graph=graph), seed=1)
+    agent.load_state_dict(saved)
+    batch = make_batch([1, 2, 3, 4])
+    with torch.no_grad():
+        torch.testing.assert_close(
+            agent.actor(batch.tokens, batch.mask, batch.globals),
+            saved_agent.actor(batch.tokens, batch.mask, batch.globals),
+        )
+    fresh = SACAgent("gnn", SPEC, dataclasses.replace(tiny, graph=graph), seed=1)
+    fresh.load_weights(saved)
+    wider = SACAgent("gnn", SPEC, dataclasses.replace(tiny, graph=graph, hidden=16), seed=1)
+    with pytest.raises(ValueError, match="backbone config"):
+        wider.load_weights(saved)
+    # the smp layer's two forms have different parameters: refused with the config named
+    smp = dataclasses.replace(tiny, conv="smp")
+    smp_saved = SACAgent("gnn", SPEC, dataclasses.replace(smp, graph=saved_graph)).state_dict()
+    with pytest.raises(ValueError, match="backbone config"):
+        SACAgent("gnn", SPEC, dataclasses.replace(smp, graph=graph)).load_weights(smp_saved)

@@ -381,11 +381,15 @@ def test_auto_compile_decides_by_backbone_length_and_device(with_compiler) -> No
 def test_auto_compile_takes_the_gnn_only_with_static_shapes(with_compiler) -> None:
     # the default presets run the dense graph: one compiled graph, the fused step with it
     assert _sac_overrides("--backbone", "gnn") == ("compile=true", "fused=true")
-    assert _sac_overrides("--backbone", "gnn", "--preset", "smp") == ("compile=true", "fused=true")
+    assert _sac_overrides("--backbone", "gnn", "--set", "backbone.conv=smp") == (
+        "compile=true",
+        "fused=true",
+    )
     # the sparse graph and the "sum" critic select the real links: their shapes depend on the
     # data, so they stay eager unless the run asks for a compile
     sparse = ("--set", "backbone.graph=sparse")
     assert _sac_overrides("--backbone", "gnn", *sparse) == ()
+    assert _sac_overrides("--backbone", "gnn", "--preset", "smp") == ()  # SMP's sparse graph
     assert _sac_overrides("--backbone", "gnn", "--set", "backbone.q_aggregate=sum") == ()
     assert _sac_overrides("--backbone", "gnn", *sparse, "--compile") == ("compile=true",)
     # a backbone config that does not resolve is left to the Trainer's error
@@ -449,6 +453,32 @@ def test_a_resumed_run_keeps_its_compile_decision(
     monkeypatch.setattr(train_cli, "AUTO_COMPILE_MIN_STEPS", 10**9)
     assert _train(tmp_path, "--resume", "--total-steps", "300", "--run-dir", str(run)) == 0
     assert "update is compiled" in capsys.readouterr().out
+
+
+def test_a_run_resumes_with_its_networks_after_its_preset_changed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """A preset that changes between versions (the gnn's default went dense) does not strand
+    the runs begun before: --resume rebuilds the networks the checkpoint holds."""
+    import dataclasses
+
+    from morph.backbones.gnn import GNNBackbone
+
+    run = tmp_path / "run"
+    args = ["--backbone", "gnn", "--envs", "env4", "--eval-envs", "env4", "--run-dir", str(run)]
+    assert _train(tmp_path, *args, "--total-steps", "200") == 0
+    tiny = GNNBackbone.presets["tiny"]
+    assert tiny.graph == "sparse"
+    changed = {**GNNBackbone.presets, "tiny": dataclasses.replace(tiny, graph="dense")}
+    monkeypatch.setattr(GNNBackbone, "presets", changed)  # (the smp layer: other parameters)
+    capsys.readouterr()
+    assert _train(tmp_path, "--resume", "--total-steps", "300", "--run-dir", str(run)) == 0
+    out = capsys.readouterr().out
+    assert "resuming with the networks the run was built with (graph=sparse" in out
+    ckpt = load_checkpoint(run / CHECKPOINT_FILE)
+    assert ckpt["step"] == 300 and ckpt["agent"]["backbone_config"]["graph"] == "sparse"
+    saved = json.loads((run / CONFIG_FILE).read_text())  # what the run was started with
+    assert not any(k.startswith("backbone.") for k in saved.get("derived") or {})
 
 
 @pytest.mark.parametrize("n_step", [1, 3])
