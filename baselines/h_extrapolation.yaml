@@ -42,11 +42,13 @@ sizes:
   # The gnn whose rounds span each arm (backbone.rounds=auto: n - 1 rounds for n links, the
   # same weights), against the default preset's fixed 3 rounds, which cannot carry a link's
   # state across the 5- and 6-link test arms. The same runs as size morph otherwise (the analysis
-  # keeps them apart by their networks); training costs what the default gnn's does (its arms
-  # have at most 4 links: 3 rounds), about 70 min per run.
+  # keeps them apart by their networks). On the sparse graph (the same function as the default
+  # preset's dense one): with networks for 6 links, the dense graph runs 5 rounds over 6 slots
+  # for arms of 2-4 links, 1.5x the sparse graph's update time (docs/benchmarks.md, round 6);
+  # the sparse graph runs the longest arm's 3 rounds over real links only, about 70 min per run.
   morph-gnn-auto-rounds:
     args:
-      set: {backbone.rounds: auto}
+      set: {backbone.rounds: auto, backbone.graph: sparse}
     grid: {backbone: [gnn], seed: [0, 1, 2]}
     stages: {train: {args: {total_steps: 100000}}}
   # The gru reading its tokens in units of the arm's reach (sac.token_units, morph/sac/units.py):

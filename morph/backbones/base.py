@@ -26,7 +26,7 @@ sampling. Backbones never clamp, so a backbone's output is exactly what its head
 Batching constraints, so that the SAC core can copy the critics with :func:`copy.deepcopy` and batch
 twin critics with :func:`torch.func.stack_module_state` + :func:`torch.func.vmap`: ``forward`` writes
 no state onto the module, calls no ``.item()``, and branches in Python only on shapes, never on
-tensor values. (The ``gnn`` builds its graph with ``mask.nonzero()``, a data-dependent shape; it is
+tensor values. (The ``gnn``'s sparse graph is built with ``mask.nonzero()``, a data-dependent shape; it is
 vmap-able over *parameters* with an unbatched mask, which is what a twin-critic ensemble needs.)
 All four registered backbones pass that ensemble check (``tests/backbones/test_contract.py``); the
 ``transformer``'s own attention (up to ``SMALL_N`` link slots) is plain tensor arithmetic, while

@@ -10,7 +10,8 @@ link count (:func:`morph.backbones.layers.link_position_features`), so each node
 sits; the critic appends the node's action. A linear layer with ReLU embeds them, then
 ``rounds`` rounds of one message-passing layer with the *same* weights each round (``conv``):
 
-* ``"gated"`` (the default preset): :class:`GatedChainConv`, a gated graph network with one
+* ``"gated"`` (the default preset, which runs it dense: :class:`DenseGatedChainConv`):
+  :class:`GatedChainConv`, a gated graph network with one
   weight matrix per direction; a node's message is its parent's state through ``W_down`` plus
   its child's through ``W_up``, and a GRU cell updates its state from it.
 * ``"smp"`` (preset ``smp``): :class:`ChainConv`, SMP-style; a node receives one message from

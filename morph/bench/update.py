@@ -32,6 +32,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 import torch
@@ -54,11 +55,13 @@ def synthetic_batch(
     seed: int = 0,
     device: torch.device | str = "cpu",
     min_links: int = 1,
+    max_links: int | None = None,
 ) -> Batch:
-    """A random :class:`Batch` with link counts uniform in ``min_links..n_max`` (real links
-    first)."""
+    """A random :class:`Batch` with link counts uniform in ``min_links..max_links`` (``n_max``
+    when None; real links first)."""
     gen = torch.Generator().manual_seed(seed)
-    n_links = torch.randint(min_links, n_max + 1, (batch_size,), generator=gen)  # [B]
+    top = n_max if max_links is None else max_links
+    n_links = torch.randint(min_links, top + 1, (batch_size,), generator=gen)  # [B]
     mask = torch.arange(n_max)[None, :] < n_links[:, None]  # [B, N]
     zero = torch.tensor(0.0)
     tokens = torch.where(
@@ -135,15 +138,23 @@ def measure(args: argparse.Namespace) -> list[str]:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     agent = build_agent(args, args.backbone, args.preset, args.overrides, args.compile, args.fused)
-    batch = synthetic_batch(args.batch_size, args.n_max, device=device, min_links=args.min_links)
+    batch = synthetic_batch(
+        args.batch_size, args.n_max, device=device, min_links=args.min_links,
+        max_links=args.max_links,
+    )  # fmt: skip
     obs = synthetic_batch(
-        args.num_envs, args.n_max, seed=1, device=device, min_links=args.min_links
+        args.num_envs,
+        args.n_max,
+        seed=1,
+        device=device,
+        min_links=args.min_links,
+        max_links=args.max_links,  # fmt: skip
     )
     counts = agent.parameter_counts()
     lines = [
         f"{args.backbone}/{args.preset}{''.join(' ' + o for o in args.overrides)}"
         f"{' compiled' if args.compile else ''}{' fused' if args.fused else ''} on {device} ({torch.get_num_threads()} threads), "
-        f"batch {args.batch_size}, n_max {args.n_max}, links {args.min_links}-{args.n_max}, "
+        f"batch {args.batch_size}, n_max {args.n_max}, links {args.min_links}-{args.max_links or args.n_max}, "
         f"actor {counts['actor']} / critic "
         f"{counts['critic']} parameters"
     ]
@@ -173,6 +184,12 @@ class Case:
     overrides: tuple[str, ...]
     compile: bool
     fused: bool = False
+
+    def backbone_config(self) -> Any:
+        """The preset with the overrides applied."""
+        return apply_overrides(
+            get_backbone(self.backbone).presets[self.preset], list(self.overrides), "backbone"
+        )
 
     @property
     def label(self) -> str:
@@ -216,7 +233,15 @@ def compare(args: argparse.Namespace) -> list[str]:
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
-    batch = synthetic_batch(args.batch_size, args.n_max, device=device, min_links=args.min_links)
+    batch = synthetic_batch(
+        args.batch_size, args.n_max, device=device, min_links=args.min_links,
+        max_links=args.max_links,
+    )  # fmt: skip
+    warning = fused_graph_warning(
+        [(c.label, c.backbone_config(), c.compile and c.fused) for c in args.compare]
+    )
+    if warning is not None:
+        print(warning, file=sys.stderr)  # before the minutes of compiling
     agents = []
     for case in args.compare:
         agent = build_agent(
@@ -224,12 +249,6 @@ def compare(args: argparse.Namespace) -> list[str]:
         )
         time_calls(partial(agent.update, batch), warmup=args.warmup, repeats=0, device=device)
         agents.append(agent)
-    cases = zip(args.compare, agents, strict=True)
-    warning = fused_graph_warning(
-        [(c.label, a.backbone_config, c.compile and c.fused) for c, a in cases]
-    )
-    if warning is not None:
-        print(warning, file=sys.stderr)
     times: list[list[float]] = [[] for _ in agents]
     for _ in range(args.rounds):
         for agent, acc in zip(agents, times, strict=True):
@@ -238,7 +257,7 @@ def compare(args: argparse.Namespace) -> list[str]:
             )
     lines = [
         f"update times on {device} ({torch.get_num_threads()} threads), batch {args.batch_size}, "
-        f"n_max {args.n_max}, links {args.min_links}-{args.n_max}, {args.rounds} interleaved "
+        f"n_max {args.n_max}, links {args.min_links}-{args.max_links or args.n_max}, {args.rounds} interleaved "
         f"rounds of {args.repeats}"
     ]
     first = statistics.median(times[0])
@@ -279,6 +298,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help="fewest links of a synthetic arm: link counts are uniform in MIN_LINKS..N_MAX "
         "(--min-links N_MAX: every slot real)",
+    )
+    p.add_argument(
+        "--max-links",
+        type=int,
+        default=None,
+        help="most links of a synthetic arm (default: N_MAX): fewer leaves padded slots that no "
+        "arm fills, as in a run whose test arms are longer than its training arms",
     )
     p.add_argument("--num-envs", type=int, default=16, help="K arms for the act() timing")
     p.add_argument(
@@ -341,6 +367,11 @@ def _check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         p.error(f"--warmup must be >= 0; got {args.warmup}")
     if not 1 <= args.min_links <= args.n_max:
         p.error(f"--min-links must lie in [1, --n-max={args.n_max}]; got {args.min_links}")
+    if args.max_links is not None and not args.min_links <= args.max_links <= args.n_max:
+        p.error(
+            f"--max-links must lie in [--min-links={args.min_links}, --n-max={args.n_max}]; "
+            f"got {args.max_links}"
+        )
     if args.threads is not None and args.threads < 1:
         p.error(f"--threads must be >= 1; got {args.threads}")
     if args.device not in ("cpu", "cuda") and not args.device.startswith("cuda:"):

@@ -164,10 +164,11 @@ class SACConfig:
     ``matmul_precision="medium"``; it does not help the transformer. Figures:
     ``docs/benchmarks.md`` ("Training throughput": "What was done, what was measured and
     dropped", and "``--compile`` auto: the gru's update compiled by default"). Off by default
-    here, where tests and short runs would pay the compilation and the gnn (whose node count
-    follows the batch's link counts) would recompile; ``morph.train`` turns it on for long CPU
-    runs of backbones that gain from it (``--compile`` auto: the gru), and records the choice in
-    the run's config so that a resumed run keeps it."""
+    here, where tests and short runs would pay the compilation and the sparse gnn (whose node
+    count follows the batch's link counts) would recompile; ``morph.train`` turns it on for long
+    CPU runs of backbones that gain from it (``--compile`` auto: the gru, the transformer and the
+    gnn with static shapes, its default preset), and records the choice in the run's config so
+    that a resumed run keeps it."""
 
     fused: bool = False
     """Run the critic step, the actor step and the target update as one pure tensor program

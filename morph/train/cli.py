@@ -69,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="torch.compile the SAC update (sac.compile); default: auto, on for backbones that "
-        f"gain from it (gru) in CPU runs of at least {AUTO_COMPILE_MIN_STEPS} steps when a C++ "
+        "gain from it (gru, transformer, and the gnn where its shapes are static: its default "
+        f"preset) in CPU runs of at least {AUTO_COMPILE_MIN_STEPS} steps when a C++ "
         "compiler is found, off otherwise",
     )
     p.add_argument(

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
@@ -102,8 +101,9 @@ def resumed_config(args: argparse.Namespace, run_dir: Path) -> TrainConfig | Non
 def with_recorded_networks(config: TrainConfig, recorded: object) -> TrainConfig:
     """``config`` resolving to the networks a run was built with (``recorded``, the checkpoint's
     backbone config): a derived ``backbone.FIELD`` value for every field where today's preset
-    differs (a preset changed since the run began), so the run resumes as it ran. Held in memory
-    only: ``config.json`` keeps what the run was started with."""
+    differs (a preset changed since the run began), so the run resumes as it ran. ``config.json``
+    keeps what the run was started with (the analysis groups by it); the checkpoint's and the
+    exported weights' ``train_config`` record the pins."""
     from morph.sac.state import upgrade_backbone_config  # (imports torch)
 
     if not isinstance(recorded, dict):
@@ -122,5 +122,13 @@ def with_recorded_networks(config: TrainConfig, recorded: object) -> TrainConfig
         + ", ".join(f"{k}={v}" for k, v in pins)
         + f"; the {config.backbone} preset {config.preset!r} has changed since)"
     )
-    derived = tuple((f"backbone.{k}", json.dumps(v)) for k, v in pins)
+    derived = tuple((f"backbone.{k}", yaml_scalar(v)) for k, v in pins)
     return dataclasses.replace(config, derived=(*config.derived, *derived))
+
+
+def yaml_scalar(value: object) -> str:
+    """``value`` as a ``--set`` value that :func:`yaml.safe_load` reads back as the same value
+    (``1e-05`` would read as a string, ``1.0e-05`` does not)."""
+    import yaml
+
+    return str(yaml.safe_dump(value, default_flow_style=True)).removesuffix("...\n").strip()

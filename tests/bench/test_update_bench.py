@@ -33,6 +33,8 @@ def test_update_benchmark_runs_and_reports_medians(capsys: pytest.CaptureFixture
         ["--device", "tpu"],
         ["--n-max", "3", "--min-links", "4"],
         ["--min-links", "0"],
+        ["--n-max", "6", "--min-links", "3", "--max-links", "2"],
+        ["--n-max", "4", "--max-links", "5"],
     ],
 )
 def test_bad_arguments_are_refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
@@ -50,6 +52,9 @@ def test_synthetic_batch_follows_the_layout() -> None:
     assert (b.group == n - 1).all()
     full = synthetic_batch(16, 4, seed=3, min_links=4)
     assert full.mask.all() and (full.group == 3).all()
+    short = synthetic_batch(64, 6, seed=3, min_links=2, max_links=4)  # slots 5-6 never real
+    assert short.mask.shape == (64, 6) and not short.mask[:, 4:].any()
+    assert set(short.mask.sum(-1).tolist()) == {2, 3, 4}
 
 
 def test_a_preset_variant_is_timed(capsys: pytest.CaptureFixture[str]) -> None:

@@ -179,6 +179,8 @@ def test_a_gnn_state_loads_across_graph_modes(saved_graph: str, graph: str) -> N
         )
     fresh = SACAgent("gnn", SPEC, dataclasses.replace(tiny, graph=graph), seed=1)
     fresh.load_weights(saved)
+    for mine, theirs in zip(fresh.actor.parameters(), saved_agent.actor.parameters(), strict=True):
+        assert torch.equal(mine, theirs)
     wider = SACAgent("gnn", SPEC, dataclasses.replace(tiny, graph=graph, hidden=16), seed=1)
     with pytest.raises(ValueError, match="backbone config"):
         wider.load_weights(saved)

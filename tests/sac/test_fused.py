@@ -21,6 +21,10 @@ from morph.sac import SACAgent, SACConfig
 from .helpers import BACKBONE_CASES, SPEC, LinkMLPBackbone, make_batch
 
 MIXED = [1, 2, 4, 3, 2, 4, 1, 3]
+
+DENSE_GNN = dataclasses.replace(get_backbone("gnn").presets["tiny"], conv="gated", graph="dense")
+"""The gnn's default layer and graph (the dense gated network, which ``morph.train`` compiles
+with the fused step), at the tiny size."""
 CLOSE = {"rtol": 1e-4, "atol": 2e-5}
 
 
@@ -51,7 +55,7 @@ def _tensors(agent: SACAgent) -> list[torch.Tensor]:
     return [*out, agent.alpha.values()]
 
 
-def _pair(backbone: object, preset: str, **fields: object) -> tuple[SACAgent, SACAgent]:
+def _pair(backbone: object, preset: object, **fields: object) -> tuple[SACAgent, SACAgent]:
     plain, fused = (
         SACAgent(backbone, SPEC, preset, SACConfig(fused=flag, **fields), num_groups=2, seed=3)  # type: ignore[arg-type]
         for flag in (False, True)
@@ -64,8 +68,10 @@ def _assert_close(a: SACAgent, b: SACAgent) -> None:
         torch.testing.assert_close(y, x, **CLOSE)
 
 
-@pytest.mark.parametrize("case", BACKBONE_CASES, ids=lambda c: getattr(c[0], "name", c[0]))
-def test_fused_update_is_the_plain_update_to_rounding(case: tuple[object, str]) -> None:
+@pytest.mark.parametrize(
+    "case", [*BACKBONE_CASES, ("gnn", DENSE_GNN)], ids=lambda c: f"{getattr(c[0], 'name', c[0])}"
+)
+def test_fused_update_is_the_plain_update_to_rounding(case: tuple[object, object]) -> None:
     plain, fused = _pair(*case, tau=0.1)  # the shared temperature: stepped inside too
     for step in range(3):
         batch = make_batch(MIXED, seed=step, group=[0, 1] * 4)
@@ -170,8 +176,11 @@ def test_a_plain_state_resumes_on_the_fused_path() -> None:
         assert step.dtype == torch.float32 and step.device.type == "cpu" and float(step) == 4.0
 
 
+@pytest.mark.parametrize(
+    ("backbone", "config"), [(LinkMLPBackbone, "tiny"), ("gnn", DENSE_GNN)], ids=["mlp", "gnn"]
+)
 def test_compiled_fused_update_is_one_graph_and_equals_eager(
-    monkeypatch: pytest.MonkeyPatch,
+    monkeypatch: pytest.MonkeyPatch, backbone: object, config: object
 ) -> None:
     # Dynamo capture of torch.func and the in-place optimiser arithmetic as ONE graph
     # (fullgraph: a graph break is an error), with the "aot_eager" backend as in
@@ -179,7 +188,7 @@ def test_compiled_fused_update_is_one_graph_and_equals_eager(
     compile_ = functools.partial(torch.compile, backend="aot_eager", fullgraph=True)
     monkeypatch.setattr(torch, "compile", compile_)
     agents = [
-        SACAgent(LinkMLPBackbone, SPEC, "tiny", SACConfig(fused=True, compile=flag), seed=6)
+        SACAgent(backbone, SPEC, config, SACConfig(fused=True, compile=flag), seed=6)  # type: ignore[arg-type]
         for flag in (False, True)
     ]
     for step in range(2):

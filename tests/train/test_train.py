@@ -379,7 +379,7 @@ def test_auto_compile_decides_by_backbone_length_and_device(with_compiler) -> No
 
 
 def test_auto_compile_takes_the_gnn_only_with_static_shapes(with_compiler) -> None:
-    # the default presets run the dense graph: one compiled graph, the fused step with it
+    # the default preset runs the dense graph: one compiled graph, the fused step with it
     assert _sac_overrides("--backbone", "gnn") == ("compile=true", "fused=true")
     assert _sac_overrides("--backbone", "gnn", "--set", "backbone.conv=smp") == (
         "compile=true",
