@@ -148,7 +148,7 @@ def measure(args: argparse.Namespace) -> list[str]:
         seed=1,
         device=device,
         min_links=args.min_links,
-        max_links=args.max_links,  # fmt: skip
+        max_links=args.max_links,
     )
     counts = agent.parameter_counts()
     lines = [
