@@ -247,17 +247,9 @@ class TrainConfig:
         Raises:
             ValueError: for an unknown backbone or preset, or an override the preset refuses.
         """
-        from morph.backbones import get_backbone  # (imports torch)
+        from morph.backbones import resolve_preset  # (imports torch)
 
-        backbone = get_backbone(self.backbone)
-        if self.preset not in backbone.presets:
-            raise ValueError(
-                f"backbone {self.backbone!r} has no preset {self.preset!r}; "
-                f"presets: {', '.join(backbone.presets)}"
-            )
-        return apply_overrides(
-            backbone.presets[self.preset], self.overrides("backbone"), "backbone"
-        )
+        return resolve_preset(self.backbone, self.preset, self.overrides("backbone"))
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (tuples become lists, tags and derived values dicts)."""

@@ -18,7 +18,7 @@ import of torch-geometric (most of the import time of ``morph.train``: ``python 
 from __future__ import annotations
 
 import importlib
-from collections.abc import Iterator, MutableMapping
+from collections.abc import Iterator, MutableMapping, Sequence
 from typing import Any
 
 from torch import nn
@@ -123,6 +123,18 @@ def get_preset(name: str, preset: str = "default") -> Any:
             f"backbone {name!r} has no preset {preset!r}; presets: "
             f"{', '.join(sorted(backbone.presets))}"
         ) from None
+
+
+def resolve_preset(name: str, preset: str = "default", overrides: Sequence[str] = ()) -> Any:
+    """The network config a run of backbone ``name`` builds: its ``preset`` with the
+    ``FIELD=VALUE`` ``overrides`` applied (type-checked against the preset's dataclass).
+
+    Raises:
+        ValueError: for an unknown backbone or preset, or an override the preset refuses.
+    """
+    from morph.config import apply_overrides  # (morph.config imports this module lazily)
+
+    return apply_overrides(get_preset(name, preset), list(overrides), "backbone")
 
 
 def count_parameters(module: nn.Module, trainable_only: bool = False) -> int:

@@ -37,12 +37,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from morph.backbones import BACKBONES, get_backbone
+from morph.backbones import BACKBONES, resolve_preset
 from morph.backbones.base import BackboneSpec
 from morph.bench.shared_graphs import fused_graph_warning
 from morph.buffer import Batch
 from morph.cli import HelpFormatter
-from morph.config import apply_overrides
 from morph.layout import GLOBAL_DIM, TOKEN_DIM
 from morph.sac.agent import SACAgent
 from morph.sac.config import ALPHA_MODES, SACConfig
@@ -123,11 +122,8 @@ def build_agent(
     config = SACConfig(
         batch_size=args.batch_size, alpha_mode=args.alpha_mode, compile=compile_, fused=fused
     )
-    backbone_config = apply_overrides(
-        get_backbone(backbone).presets[preset], list(overrides), "backbone"
-    )
     return SACAgent(
-        backbone, spec, backbone_config, config, num_groups=args.n_max,
+        backbone, spec, resolve_preset(backbone, preset, overrides), config, num_groups=args.n_max,
         device=torch.device(args.device), seed=0,
     )  # fmt: skip
 
@@ -187,9 +183,7 @@ class Case:
 
     def backbone_config(self) -> Any:
         """The preset with the overrides applied."""
-        return apply_overrides(
-            get_backbone(self.backbone).presets[self.preset], list(self.overrides), "backbone"
-        )
+        return resolve_preset(self.backbone, self.preset, self.overrides)
 
     @property
     def label(self) -> str:
@@ -210,12 +204,6 @@ def parse_case(text: str) -> Case:
     head, *tokens = text.split(",")
     backbone, _, preset = head.partition(":")
     preset = preset or "default"
-    presets = get_backbone(backbone).presets
-    if preset not in presets:
-        raise ValueError(
-            f"case {text!r}: backbone {backbone!r} has no preset {preset!r}; presets: "
-            f"{', '.join(presets)}"
-        )
     flags = ("compile", "fused")
     bad = [t for t in tokens if t not in flags and "=" not in t]
     if bad:
@@ -224,7 +212,10 @@ def parse_case(text: str) -> Case:
             f"{bad[0]!r}"
         )
     overrides = tuple(t for t in tokens if t not in flags)
-    apply_overrides(presets[preset], list(overrides), "backbone")
+    try:
+        resolve_preset(backbone, preset, overrides)
+    except ValueError as err:
+        raise ValueError(f"case {text!r}: {err}") from None
     return Case(backbone, preset, overrides, "compile" in tokens, "fused" in tokens)
 
 
@@ -346,13 +337,8 @@ def _check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """Refuse what would fail or time nothing, with one line (before any work)."""
     if args.backbone not in BACKBONES:
         p.error(f"unknown backbone {args.backbone!r}; registered: {', '.join(sorted(BACKBONES))}")
-    presets = get_backbone(args.backbone).presets
-    if args.preset not in presets:
-        p.error(
-            f"backbone {args.backbone!r} has no preset {args.preset!r}; presets: {', '.join(presets)}"
-        )
     try:
-        apply_overrides(presets[args.preset], args.overrides, "backbone")
+        resolve_preset(args.backbone, args.preset, args.overrides)
     except ValueError as err:
         p.error(str(err))
     if args.compare is not None:

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 
 import pytest
 
-from morph.backbones import BACKBONES, BackboneRegistry, get_backbone
+from morph.backbones import BACKBONES, BackboneRegistry, get_backbone, get_preset, resolve_preset
 from morph.backbones.mlp import MLPBackbone
 
 
@@ -56,3 +57,15 @@ def test_an_entry_missing_part_of_the_contract_is_a_clear_error() -> None:
     registry = BackboneRegistry({"partial": Partial})
     with pytest.raises(ValueError, match="lacks Config, presets, fixed_width"):
         registry["partial"]
+
+
+def test_resolve_preset_is_the_preset_with_the_overrides_type_checked() -> None:
+    smp = get_preset("gnn", "smp")
+    assert resolve_preset("gnn", "smp") is smp
+    assert resolve_preset("gnn", "smp", ["hidden=16"]) == dataclasses.replace(smp, hidden=16)
+    with pytest.raises(ValueError, match="has no preset 'huge'; presets: default, smp"):
+        resolve_preset("gnn", "huge")
+    with pytest.raises(ValueError, match="unknown backbone field 'width'"):
+        resolve_preset("gnn", overrides=["width=3"])
+    with pytest.raises(ValueError, match="hidden"):
+        resolve_preset("gnn", overrides=["hidden=wide"])

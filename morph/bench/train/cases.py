@@ -94,10 +94,9 @@ class Case:
     def backbone_config(self) -> Any:
         """The network config of a morph row: its backbone's default preset with the
         :attr:`overrides`."""
-        from morph.backbones import get_preset
-        from morph.config import apply_overrides
+        from morph.backbones import resolve_preset
 
-        return apply_overrides(get_preset(self.backbone), list(self.overrides), "backbone")
+        return resolve_preset(self.backbone, overrides=self.overrides)
 
     @property
     def label(self) -> str:
