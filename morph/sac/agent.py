@@ -230,14 +230,10 @@ class SACAgent:
             crossq = self.config.critic_mode == "crossq"  # (no target critics to update)
             if not crossq and self.num_updates % self.config.target_update_interval == 0:
                 polyak_update(self.critics, self.target_critics, self.config.tau)
-        return UpdateStats(
-            critic_loss=critic.loss.detach(),
-            actor_loss=actor.loss.detach(),
-            alpha=self.alpha.values().clone(),
-            alpha_loss=alpha_loss,
-            entropy=(-log_prob / n_real.to(log_prob.dtype)).mean(),
-            q_mean=critic.q_mean,
-        )
+        return UpdateStats.of_step(
+            critic.loss, actor.loss, critic.q_mean, log_prob, n_real, self.alpha.values(),
+            alpha_loss,
+        )  # fmt: skip
 
     def _fused_update(
         self, batch: Batch, noise_next: torch.Tensor, noise_pi: torch.Tensor, alpha: torch.Tensor
@@ -258,14 +254,10 @@ class SACAgent:
             with self.timer.section("temperature"):
                 alpha_loss = self.alpha.update(terms.log_prob, n_real, batch.group)
         self.num_updates += 1
-        return UpdateStats(
-            critic_loss=terms.critic_loss,
-            actor_loss=terms.actor_loss,
-            alpha=self.alpha.values().clone(),
-            alpha_loss=alpha_loss,
-            entropy=(-terms.log_prob / n_real.to(terms.log_prob.dtype)).mean(),
-            q_mean=terms.q_mean,
-        )
+        return UpdateStats.of_step(
+            terms.critic_loss, terms.actor_loss, terms.q_mean, terms.log_prob, n_real,
+            self.alpha.values(), alpha_loss,
+        )  # fmt: skip
 
     def _step(
         self,

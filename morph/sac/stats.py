@@ -23,6 +23,29 @@ class UpdateStats:
     entropy: torch.Tensor  # [] mean over the batch of -log pi(a~|s) / n_real_joints
     q_mean: torch.Tensor  # [] mean of Q_1(s, a) and Q_2(s, a) over the batch
 
+    @classmethod
+    def of_step(
+        cls,
+        critic_loss: torch.Tensor,
+        actor_loss: torch.Tensor,
+        q_mean: torch.Tensor,
+        log_prob: torch.Tensor,
+        n_real: torch.Tensor,
+        alpha: torch.Tensor,
+        alpha_loss: torch.Tensor | None,
+    ) -> UpdateStats:
+        """The stats of one update from its terms: ``log_prob`` [B] of the actor's sample,
+        ``n_real`` [B] real joints per sample (the entropy is per joint), ``alpha``
+        [num_groups] the temperatures after the step (copied, so later steps leave it)."""
+        return cls(
+            critic_loss=critic_loss.detach(),
+            actor_loss=actor_loss.detach(),
+            alpha=alpha.detach().clone(),
+            alpha_loss=alpha_loss,
+            entropy=(-log_prob.detach() / n_real.to(log_prob.dtype)).mean(),
+            q_mean=q_mean,
+        )
+
     def to_floats(self) -> tuple[dict[str, float], list[float]]:
         """``({name: value} for the scalar fields, alpha per group)``, with one host sync."""
         names = ["critic_loss", "actor_loss", "entropy", "q_mean"]
