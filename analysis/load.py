@@ -83,10 +83,11 @@ LOGGING_FIELDS: tuple[str, ...] = (
 """:class:`morph.config.TrainConfig` fields that change what a run records, never what it learns
 (a resume is exact whatever the checkpoint schedule), so they do not split a group."""
 
-SAME_UPDATE_SAC_FIELDS: tuple[str, ...] = ("fused",)
+SAME_UPDATE_SAC_FIELDS: tuple[str, ...] = ("compile", "fused")
 """``SACConfig`` fields that change how the update is computed, never what it computes (to
-rounding: ``tests/sac/test_fused.py``), so they do not split a group: runs from before
-``morph.train`` derived ``sac.fused`` and runs after it are seeds of one group."""
+rounding: ``tests/sac/test_update.py``, ``tests/sac/test_fused.py``), so they do not split a
+group: runs from before ``morph.train`` derived ``sac.compile`` or ``sac.fused`` for a backbone
+and runs after it are seeds of one group. Their speed is ``morph.bench``'s to compare."""
 
 SEED_TAGS: tuple[str, ...] = ("seed",)
 """Tags that vary between the seeds of one group (a sweep tags every run with its seed)."""
@@ -256,27 +257,35 @@ def _network_key(config: Mapping[str, Any]) -> dict[str, Any] | None:
 
     A preset may change between versions (the ``gnn``'s ``default`` did), so the preset name alone
     does not tell two networks apart. A field a file lacks was written before that option existed,
-    and an option's default is the behaviour from before it. ``None`` where the file has no
+    and an option's default is the behaviour from before it. The config's ``execution_fields``
+    (the gated ``gnn``'s ``graph``: the same function and parameters, computed sparse or dense)
+    are left out, so they do not split a group. ``None`` where the file has no
     ``backbone_config`` (not part of the key, as before the field was recorded).
     """
     given = config.get("backbone_config")
     if not isinstance(given, dict):
         return None
     defaults: dict[str, Any] = {}
+    execution: tuple[str, ...] = ()
     try:
         from morph.backbones import get_backbone
 
-        defaults = _plain(dataclasses.asdict(get_backbone(str(config.get("backbone"))).Config()))
+        config_cls = get_backbone(str(config.get("backbone"))).Config
+        defaults = _plain(dataclasses.asdict(config_cls()))
+        built = config_cls(**{**defaults, **_plain(given)})
+        execution = tuple(getattr(built, "execution_fields", ()))
     except (ValueError, KeyError, TypeError):
         pass  # an unregistered backbone, or a Config without defaults: the file as written
-    return {**defaults, **_plain(given)}
+    network = {**defaults, **_plain(given)}
+    return {k: v for k, v in network.items() if k not in execution}
 
 
 def _effective(given: object, derived: Mapping[str, Any], scope: str) -> list[str]:
     """The ``FIELD=VALUE`` overrides a run applied in ``scope`` (``sac``, ``backbone``): its own,
     then the derived ones (``config.json``'s ``derived``, e.g. ``--compile`` auto), the last
-    value of a field winning, without :data:`SAME_UPDATE_SAC_FIELDS`, sorted; so a run that chose ``compile=true`` and one for which
-    ``morph.train`` chose it, and runs written before ``derived`` existed, compare equal."""
+    value of a field winning, without :data:`SAME_UPDATE_SAC_FIELDS`, sorted; so a run that chose
+    ``tau=0.01`` and one given it by its recipe or by ``morph.train``, and runs written before
+    ``derived`` existed, compare equal."""
     values: dict[str, str] = {}
     items = [str(o) for o in given] if isinstance(given, list) else []
     items += [f"{k.partition('.')[2]}={v}" for k, v in derived.items() if k.startswith(scope + ".")]

@@ -134,15 +134,21 @@ def test_a_derived_override_groups_with_the_same_override_given() -> None:
     new = {"backbone": "gru", "seed": 1, "sac_overrides": [], "derived": {"sac.compile": "true"}}
     chosen = {"backbone": "gru", "seed": 2, "sac_overrides": ["compile=true"], "derived": {}}
     assert group_key(old) == group_key(new) == group_key(chosen)
-    eager = {"backbone": "gru", "seed": 3, "sac_overrides": ["compile=false"]}
-    assert group_key(eager) != group_key(new)
-    # the fused step computes the same update: runs with and without it are seeds of one group
+    other = {"backbone": "gru", "seed": 3, "sac_overrides": ["compile=true", "tau=0.01"]}
+    assert group_key(other) != group_key(new)  # a derived field is one override among others
+
+
+def test_the_compile_and_the_fused_step_do_not_split_a_group() -> None:
+    """They compute the same update to rounding, so eager, compiled and fused runs pool."""
+    eager = {"backbone": "gru", "seed": 0, "sac_overrides": ["compile=false"]}
     derived = {"sac.compile": "true", "sac.fused": "true"}
-    fused = {"backbone": "gru", "seed": 4, "sac_overrides": [], "derived": derived}
-    assert group_key(fused) == group_key(new)
+    fused = {"backbone": "gru", "seed": 1, "sac_overrides": [], "derived": derived}
+    old = {"backbone": "gru", "seed": 2}  # before either existed
+    assert group_key(eager) == group_key(fused) == group_key(old)
     assert group_key({**eager, "sac_overrides": ["compile=false", "fused=true"]}) == group_key(
         eager
     )
+    assert group_key({**eager, "sac_overrides": ["gamma=0.9"]}) != group_key(eager)
 
 
 def test_a_run_from_before_recipes_groups_with_the_sac_recipe() -> None:
@@ -169,6 +175,15 @@ def test_two_versions_of_one_preset_are_not_pooled_but_a_field_added_later_is_it
     )
     assert group_key({**run, "seed": 0, "backbone_config": gated}) != group_key(
         {**run, "seed": 1, "backbone_config": smp}
+    )
+    # the gated layer's sparse and dense forms are one network (GNNConfig.execution_fields)
+    dense, sparse = {**gated, "graph": "dense"}, {**gated, "graph": "sparse"}
+    assert group_key({**run, "seed": 0, "backbone_config": dense}) == group_key(
+        {**run, "seed": 1, "backbone_config": sparse}
+    )
+    smp_dense = {**smp, "graph": "dense"}  # (the smp layer's dense form has other parameters)
+    assert group_key({**run, "seed": 0, "backbone_config": smp_dense}) != group_key(
+        {**run, "seed": 1, "backbone_config": {**smp, "graph": "sparse"}}
     )
     # in a cell the two versions are two groups, told apart by what differs in their networks
     for seed, network in enumerate((gated, smp)):
