@@ -283,9 +283,9 @@ def _network_key(config: Mapping[str, Any]) -> dict[str, Any] | None:
 def _effective(given: object, derived: Mapping[str, Any], scope: str) -> list[str]:
     """The ``FIELD=VALUE`` overrides a run applied in ``scope`` (``sac``, ``backbone``): its own,
     then the derived ones (``config.json``'s ``derived``, e.g. ``--compile`` auto), the last
-    value of a field winning, without :data:`SAME_UPDATE_SAC_FIELDS`, sorted; so a run that chose
-    ``tau=0.01`` and one given it by its recipe or by ``morph.train``, and runs written before
-    ``derived`` existed, compare equal."""
+    value of a field winning, without :data:`SAME_UPDATE_SAC_FIELDS`, sorted; so an override a run
+    chose and the same one derived by ``morph.train``, and runs written before ``derived``
+    existed, compare equal."""
     values: dict[str, str] = {}
     items = [str(o) for o in given] if isinstance(given, list) else []
     items += [f"{k.partition('.')[2]}={v}" for k, v in derived.items() if k.startswith(scope + ".")]
