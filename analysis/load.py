@@ -245,39 +245,53 @@ def group_key(config: Mapping[str, Any], init_group: str | None = None) -> dict[
         elif f.name == "init_from" and value and init_group is not None:
             value = {"group": init_group}
         key[f.name] = value
-    networks = _network_key(config)
+    networks, execution = _network_key(config)
     if networks is not None:
         key["backbone_config"] = networks
+    key["backbone_overrides"] = [
+        o for o in key["backbone_overrides"] if o.partition("=")[0] not in execution
+    ]
     return key
 
 
-def _network_key(config: Mapping[str, Any]) -> dict[str, Any] | None:
-    """The network a run built: ``config.json``'s ``backbone_config`` (the preset with every
-    override applied), fields the file lacks filled in with the backbone's ``Config`` defaults.
+def _network_key(config: Mapping[str, Any]) -> tuple[dict[str, Any] | None, tuple[str, ...]]:
+    """The network a run built, and the fields of it that change only how it computes.
 
-    A preset may change between versions (the ``gnn``'s ``default`` did), so the preset name alone
-    does not tell two networks apart. A field a file lacks was written before that option existed,
-    and an option's default is the behaviour from before it. The config's ``execution_fields``
-    (the gated ``gnn``'s ``graph``: the same function and parameters, computed sparse or dense)
-    are left out, so they do not split a group. ``None`` where the file has no
-    ``backbone_config`` (not part of the key, as before the field was recorded).
+    The network is ``config.json``'s ``backbone_config`` (the preset with every override
+    applied); a field the file lacks was written before that option existed, so it is filled in
+    as such networks were (:func:`morph.sac.state.upgrade_backbone_config`), then with the
+    backbone's ``Config`` defaults. A preset may change between versions (the ``gnn``'s
+    ``default`` did), so the preset name alone does not tell two networks apart. The config's
+    ``execution_fields`` (the gated ``gnn``'s ``graph``: the same function and parameters,
+    computed sparse or dense) are left out, so they do not split a group. The network is
+    ``None`` where the file has no ``backbone_config`` (not part of the key, as before the field
+    was recorded); its execution fields are then the preset's, with the run's overrides.
     """
     given = config.get("backbone_config")
-    if not isinstance(given, dict):
-        return None
-    defaults: dict[str, Any] = {}
-    execution: tuple[str, ...] = ()
     try:
-        from morph.backbones import get_backbone
+        from morph.backbones import get_backbone, resolve_preset
+        from morph.sac.state import upgrade_backbone_config
 
-        config_cls = get_backbone(str(config.get("backbone"))).Config
+        name = str(config.get("backbone") or _TRAIN_DEFAULTS["backbone"])
+        config_cls = get_backbone(name).Config
         defaults = _plain(dataclasses.asdict(config_cls()))
-        built = config_cls(**{**defaults, **_plain(given)})
-        execution = tuple(getattr(built, "execution_fields", ()))
+    except (ValueError, KeyError, TypeError):  # an unregistered backbone, or no defaults
+        return (_plain(given) if isinstance(given, dict) else None), ()
+    if not isinstance(given, dict):
+        preset = str(config.get("preset") or _TRAIN_DEFAULTS["preset"])
+        overrides = [str(o) for o in config.get("backbone_overrides") or []]
+        try:
+            built = resolve_preset(name, preset, overrides)
+        except (ValueError, KeyError, TypeError):
+            return None, ()
+        return None, tuple(getattr(built, "execution_fields", ()))
+    network = {**defaults, **_plain(upgrade_backbone_config(dict(given), config_cls) or {})}
+    try:
+        known = {k: v for k, v in network.items() if k in defaults}
+        execution = tuple(getattr(config_cls(**known), "execution_fields", ()))
     except (ValueError, KeyError, TypeError):
-        pass  # an unregistered backbone, or a Config without defaults: the file as written
-    network = {**defaults, **_plain(given)}
-    return {k: v for k, v in network.items() if k not in execution}
+        execution = ()  # a config today's code refuses: the file as written
+    return {k: v for k, v in network.items() if k not in execution}, execution
 
 
 def _effective(given: object, derived: Mapping[str, Any], scope: str) -> list[str]:

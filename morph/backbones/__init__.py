@@ -32,6 +32,7 @@ __all__ = [
     "count_parameters",
     "get_backbone",
     "get_preset",
+    "resolve_preset",
 ]
 
 

@@ -30,10 +30,16 @@ import torch
 from torch import nn
 from torch.nn.utils.rnn import pack_padded_sequence
 
-from morph.backbones import BACKBONES, BackboneSpec, count_parameters, get_backbone, get_preset
+from morph.backbones import (
+    BACKBONES,
+    BackboneSpec,
+    count_parameters,
+    get_backbone,
+    get_preset,
+    resolve_preset,
+)
 from morph.backbones.gru import MaskedGRU
 from morph.cli import HelpFormatter
-from morph.config import apply_overrides
 from morph.layout import GLOBAL_DIM, TOKEN_DIM
 
 
@@ -102,11 +108,8 @@ def parse_case(case: str) -> tuple[str, Any, Any]:
     are type-checked like ``--set backbone.FIELD=VALUE`` of ``morph.train``."""
     name, _, rest = case.partition(":")
     preset, _, overrides = rest.partition(":")
-    backbone = get_backbone(name)
-    config = get_preset(name, preset or "default")
-    if overrides:
-        config = apply_overrides(config, overrides.split(","), f"{name} config")
-    return name, backbone, config
+    config = resolve_preset(name, preset or "default", overrides.split(",") if overrides else ())
+    return name, get_backbone(name), config
 
 
 def bench_case(

@@ -181,6 +181,17 @@ def test_two_versions_of_one_preset_are_not_pooled_but_a_field_added_later_is_it
     assert group_key({**run, "seed": 0, "backbone_config": dense}) == group_key(
         {**run, "seed": 1, "backbone_config": sparse}
     )
+    given_sparse = {**run, "seed": 1, "backbone_overrides": ["graph=sparse"]}
+    assert group_key({**given_sparse, "backbone_config": sparse}) == group_key(
+        {**run, "seed": 0, "backbone_config": dense}
+    )
+    assert group_key(given_sparse) == group_key({**run, "seed": 0})  # (no backbone_config)
+    wider = {**run, "seed": 1, "backbone_overrides": ["hidden=64"]}
+    assert group_key(wider) != group_key({**run, "seed": 0})
+    newer = {**gated, "graph": "sparse", "a_field_from_a_newer_version": 1}
+    assert group_key({**run, "seed": 1, "backbone_config": newer})["backbone_config"] == {
+        k: v for k, v in newer.items() if k != "graph"
+    }
     smp_dense = {**smp, "graph": "dense"}  # (the smp layer's dense form has other parameters)
     assert group_key({**run, "seed": 0, "backbone_config": smp_dense}) != group_key(
         {**run, "seed": 1, "backbone_config": {**smp, "graph": "sparse"}}

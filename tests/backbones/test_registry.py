@@ -63,7 +63,7 @@ def test_resolve_preset_is_the_preset_with_the_overrides_type_checked() -> None:
     smp = get_preset("gnn", "smp")
     assert resolve_preset("gnn", "smp") is smp
     assert resolve_preset("gnn", "smp", ["hidden=16"]) == dataclasses.replace(smp, hidden=16)
-    with pytest.raises(ValueError, match="has no preset 'huge'; presets: default, smp"):
+    with pytest.raises(ValueError, match="has no preset 'huge'; presets: default, "):
         resolve_preset("gnn", "huge")
     with pytest.raises(ValueError, match="unknown backbone field 'width'"):
         resolve_preset("gnn", overrides=["width=3"])

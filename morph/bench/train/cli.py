@@ -92,10 +92,9 @@ def _backbone(row: str) -> str:
     if name not in BACKBONES:
         raise ValueError(f"unknown backbone {name!r}; registered: {', '.join(sorted(BACKBONES))}")
     if overrides:
-        from morph.backbones import get_preset
-        from morph.config import apply_overrides
+        from morph.backbones import resolve_preset
 
-        apply_overrides(get_preset(name), overrides, "backbone")  # a bad field fails here
+        resolve_preset(name, overrides=overrides)  # a bad field fails here
     return row
 
 
