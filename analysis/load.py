@@ -462,6 +462,42 @@ def same_task(table: RunTable, aliases: Mapping[str, str]) -> RunTable:
     return dataclasses.replace(table, runs=runs, notes=tuple(notes))
 
 
+def only_arms(table: RunTable, arms: Sequence[str]) -> RunTable:
+    """``table`` with the evaluations (final and periodic) on ``arms`` only, so that every
+    statistic is over that split of the test arms (an extrapolation cell's "more links" or
+    "lengths outside training"). An arm matches as typed or as the label a run wrote (``1-1``
+    and ``1.0-1.0``, :func:`analysis.tables.canonical_env`); runs left with no evaluation on
+    them are left out, with a note.
+
+    Raises:
+        ValueError: for an empty ``arms``, or an arm no run was evaluated on (the message lists
+            the arms there are).
+    """
+    from analysis.tables import canonical_env
+
+    if not arms:
+        raise ValueError("--arms: expected at least one arm")
+    present = {canonical_env(m): m for m in table.evals["morphology"].unique()}
+    missing = [a for a in arms if canonical_env(a) not in present]
+    if missing:
+        raise ValueError(
+            f"--arms: no run was evaluated on {', '.join(missing)}; arms: "
+            f"{', '.join(sorted(map(str, present.values())))}"
+        )
+    keep = {present[canonical_env(a)] for a in arms}
+    evals = table.evals[table.evals["morphology"].isin(keep)]
+    dropped = set(present.values()) - keep  # (metrics also hold "all" and the groups: kept)
+    metrics = table.metrics[~table.metrics["morphology"].isin(dropped)]
+    left = set(table.runs["run"]) - set(evals["run"])
+    notes = [*table.notes, f"evaluations on {', '.join(map(str, sorted(keep)))} only (--arms)"]
+    notes += [f"{run}: no evaluation on these arms, left out (--arms)" for run in sorted(left)]
+    runs = table.runs[~table.runs["run"].isin(left)]
+    return dataclasses.replace(
+        table, runs=runs, metrics=metrics[~metrics["run"].isin(left)], evals=evals,
+        notes=tuple(notes),
+    )  # fmt: skip
+
+
 def load_runs(
     root: str | Path,
     *,

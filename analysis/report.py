@@ -39,7 +39,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import aggregate, labels, stats, tables
-from analysis.load import RunTable, load_runs, relative_to, same_task
+from analysis.load import RunTable, load_runs, only_arms, relative_to, same_task
 from morph.cli import HelpFormatter
 
 PROFILE_TAUS: int = 21
@@ -98,6 +98,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="read the runs of condition NEW as condition OLD, so that their models (which must "
         "differ, e.g. gru+morph2 and gru+morph2+reach) are compared on one task, e.g. "
         "dr-reach=dr (repeatable; default: none)",
+    )
+    p.add_argument(
+        "--arms",
+        action="append",
+        default=[],
+        metavar="ARM[,ARM...]",
+        help="keep the evaluations on these test arms only (names or specs as given to "
+        "--eval-envs, e.g. 1-1-1-1-1,1-1-1-1-1-1), so that every table and aggregate is over "
+        "that split (repeatable; default: every arm)",
     )
     return p
 
@@ -169,6 +178,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if any(not isinstance(v, str) for v in aliases.values()):
             raise ValueError("--same-task: each condition NEW may be given once")
         table = same_task(table, {k: str(v) for k, v in aliases.items()})
+        if args.arms:
+            table = only_arms(table, [a for item in args.arms for a in item.split(",") if a])
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -351,3 +351,26 @@ def test_same_task_compares_two_conditions_models_on_one_task(
         capsys.readouterr()
         assert main([str(root), "--out", str(out), "--same-task", bad]) == 2
         assert why in capsys.readouterr().err
+
+
+def test_arms_keeps_one_split_of_the_test_arms(tmp_path: Path, make_run, capsys) -> None:
+    root = tmp_path / "runs"
+    h = "h_extrapolation"
+    evals = {"1.0-1.0": 0.95, "1.0-1.0-1.0-1.0-1.0": 0.4, "0.25-0.25-0.25": 0.1}
+    for seed in range(2):
+        make_run(root, experiment=h, stage="train", condition="random-2-4", backbone="gru",
+                 seed=seed, evals=evals)  # fmt: skip
+    out = tmp_path / "links"
+    argv = [str(root), "--out", str(out), "--reps", "20", "--arms", "1-1-1-1-1,0.25-0.25-0.25"]
+    assert main(argv) == 0
+    final = pd.read_csv(out / "final_success.csv")
+    assert set(final["morphology"]) == {"1.0-1.0-1.0-1.0-1.0", "0.25-0.25-0.25"}
+    agg = pd.read_csv(out / "backbones_aggregates.csv")
+    mean = agg[agg["aggregate"] == "Mean"]
+    assert mean["n_tasks"].tolist() == [2]
+    assert mean["estimate_pct"].iloc[0] == pytest.approx(25.0)
+    assert "(--arms)" in (out / "report.md").read_text()
+    capsys.readouterr()
+    assert main([str(root), "--out", str(out), "--arms", "1-1-1-1-1-1"]) == 2
+    err = capsys.readouterr().err
+    assert "no run was evaluated on 1-1-1-1-1-1" in err and "0.25-0.25-0.25" in err
