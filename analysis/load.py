@@ -227,6 +227,8 @@ def group_key(config: Mapping[str, Any], init_group: str | None = None) -> dict[
     """
     key: dict[str, Any] = {}
     derived = config.get("derived") or {}
+    networks, execution = _network_key(config)
+    how_not_what = {"sac": SAME_UPDATE_SAC_FIELDS, "backbone": execution}
     for f in dataclasses.fields(TrainConfig):
         if f.name in SEED_FIELDS or f.name in LOGGING_FIELDS or f.name == "derived":
             continue
@@ -238,19 +240,15 @@ def group_key(config: Mapping[str, Any], init_group: str | None = None) -> dict[
         value = _TRAIN_DEFAULTS[f.name] if value is None else _plain(value)
         if f.name in ("sac_overrides", "backbone_overrides"):
             scope = f.name.partition("_")[0]
-            value = _effective(value, derived, scope)
+            value = _effective(value, derived, scope, ignore=how_not_what[scope])
         elif f.name == "tags":
             tags = value if isinstance(value, dict) else {}
             value = {k: str(v) for k, v in tags.items() if k not in SEED_TAGS}
         elif f.name == "init_from" and value and init_group is not None:
             value = {"group": init_group}
         key[f.name] = value
-    networks, execution = _network_key(config)
     if networks is not None:
         key["backbone_config"] = networks
-    key["backbone_overrides"] = [
-        o for o in key["backbone_overrides"] if o.partition("=")[0] not in execution
-    ]
     return key
 
 
@@ -285,7 +283,7 @@ def _network_key(config: Mapping[str, Any]) -> tuple[dict[str, Any] | None, tupl
         except (ValueError, KeyError, TypeError):
             return None, ()
         return None, tuple(getattr(built, "execution_fields", ()))
-    network = {**defaults, **_plain(upgrade_backbone_config(dict(given), config_cls) or {})}
+    network = {**defaults, **_plain(upgrade_backbone_config(given, config_cls))}
     try:
         known = {k: v for k, v in network.items() if k in defaults}
         execution = tuple(getattr(config_cls(**known), "execution_fields", ()))
@@ -294,21 +292,22 @@ def _network_key(config: Mapping[str, Any]) -> tuple[dict[str, Any] | None, tupl
     return {k: v for k, v in network.items() if k not in execution}, execution
 
 
-def _effective(given: object, derived: Mapping[str, Any], scope: str) -> list[str]:
+def _effective(
+    given: object, derived: Mapping[str, Any], scope: str, ignore: Sequence[str] = ()
+) -> list[str]:
     """The ``FIELD=VALUE`` overrides a run applied in ``scope`` (``sac``, ``backbone``): its own,
     then the derived ones (``config.json``'s ``derived``, e.g. ``--compile`` auto), the last
-    value of a field winning, without :data:`SAME_UPDATE_SAC_FIELDS`, sorted; so an override a run
-    chose and the same one derived by ``morph.train``, and runs written before ``derived``
-    existed, compare equal."""
+    value of a field winning, without the fields in ``ignore`` (those that change how a run
+    computes, never what), sorted; so an override a run chose and the same one derived by
+    ``morph.train``, and runs written before ``derived`` existed, compare equal."""
     values: dict[str, str] = {}
     items = [str(o) for o in given] if isinstance(given, list) else []
     items += [f"{k.partition('.')[2]}={v}" for k, v in derived.items() if k.startswith(scope + ".")]
     for item in items:
         name, _, value = item.partition("=")
         values[name.strip()] = value.strip()
-    if scope == "sac":
-        for name in SAME_UPDATE_SAC_FIELDS:
-            values.pop(name, None)
+    for name in ignore:
+        values.pop(name, None)
     return sorted(f"{k}={v}" for k, v in values.items())
 
 
@@ -477,16 +476,17 @@ def only_arms(table: RunTable, arms: Sequence[str]) -> RunTable:
 
     if not arms:
         raise ValueError("--arms: expected at least one arm")
-    present = {canonical_env(m): m for m in table.evals["morphology"].unique()}
-    missing = [a for a in arms if canonical_env(a) not in present]
+    canonical = {m: canonical_env(m) for m in table.evals["morphology"].unique()}
+    wanted = {canonical_env(a) for a in arms}
+    missing = [a for a in arms if canonical_env(a) not in canonical.values()]
     if missing:
         raise ValueError(
             f"--arms: no run was evaluated on {', '.join(missing)}; arms: "
-            f"{', '.join(sorted(map(str, present.values())))}"
+            f"{', '.join(sorted(map(str, canonical)))}"
         )
-    keep = {present[canonical_env(a)] for a in arms}
+    keep = {m for m, c in canonical.items() if c in wanted}  # every label a run gave them
     evals = table.evals[table.evals["morphology"].isin(keep)]
-    dropped = set(present.values()) - keep  # (metrics also hold "all" and the groups: kept)
+    dropped = set(canonical) - keep  # (metrics also hold "all" and the groups: kept)
     metrics = table.metrics[~table.metrics["morphology"].isin(dropped)]
     left = set(table.runs["run"]) - set(evals["run"])
     notes = [*table.notes, f"evaluations on {', '.join(map(str, sorted(keep)))} only (--arms)"]

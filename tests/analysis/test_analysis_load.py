@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from analysis import stats
-from analysis.load import group_key, load_runs, model_label
+from analysis.load import group_key, load_runs, model_label, only_arms
 from analysis.report import main
 
 
@@ -275,3 +275,14 @@ def test_where_accepts_any_value_given_for_a_key_and_every_key(tmp_path: Path, m
     argv = [str(tmp_path), "--out", str(out), "--reps", "5"]
     assert main([*argv, "--where", "experiment=a", "--where", "experiment=d"]) == 0
     assert set(pd.read_csv(out / "runs.csv")["experiment"]) == {"a", "d"}
+
+
+def test_only_arms_keeps_every_label_runs_gave_one_arm(tmp_path: Path, make_run) -> None:
+    """One run wrote ``1.0-1.0`` (the label), another ``1-1`` (as typed): both are the arm."""
+    for seed, label in enumerate(("1.0-1.0", "1-1")):
+        make_run(tmp_path, experiment="h", stage="train", condition="c", backbone="gru",
+                 seed=seed, evals={label: 0.5, "env4": 0.9})  # fmt: skip
+    table = only_arms(load_runs(tmp_path), ["1-1"])
+    assert set(table.evals["morphology"]) == {"1.0-1.0", "1-1"}
+    assert len(table.runs) == 2
+    assert not (table.metrics["morphology"] == "env4").any()
