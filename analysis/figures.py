@@ -26,6 +26,7 @@ from matplotlib.patches import Patch
 from rliable import plot_utils
 
 from analysis import labels
+from analysis.diagnostics import Diagnostic
 from analysis.stats import NO_INTERVAL, model_names
 
 FIGURE_FORMATS: tuple[str, ...] = ("png", "pdf")
@@ -608,3 +609,56 @@ def performance_profiles(
         f"bands: {BOOTSTRAP_CI} ({reps} reps)",
     )
     return fig
+
+
+def training_diagnostics(
+    curves: pd.DataFrame, diagnostics: Sequence[Diagnostic], experiment: str, stage: str
+) -> Figure:
+    """What SAC logged while training, one panel per diagnostic, one line per model.
+
+    ``curves`` is :func:`analysis.diagnostics.run_curves` for one experiment and stage,
+    ``diagnostics`` the :class:`analysis.diagnostics.Diagnostic` s to draw, in panel order. Line:
+    median over seeds per step bin; band: 25-75 % of seeds (none over one seed).
+    """
+    shown = [d for d in diagnostics if (curves["metric"] == d.metric).any()]
+    data = curves.assign(
+        model=curves["backbone"].astype(str) + " " + model_names(curves),
+        panel=curves["metric"].map({d.metric: d.label for d in shown}),
+    )
+    order = [d.label for d in shown]
+    models = sorted(data["model"].unique())
+    grid = sns.relplot(
+        data=data,
+        x="bin",
+        y="value",
+        hue="model",
+        hue_order=models,
+        col="panel",
+        col_order=order,
+        col_wrap=min(3, len(order)),
+        kind="line",
+        estimator="median",
+        errorbar=("pi", 50),
+        height=2.6,
+        aspect=1.35,
+        facet_kws={"sharex": True, "sharey": False},
+    )
+    for d in shown:
+        ax = grid.axes_dict[d.label]
+        ax.set_title(d.label, fontsize=9)
+        ax.set_ylabel("")
+        if d.log:
+            ax.set_yscale("log")
+    grid.set_xlabels("env steps (arm-steps)")
+    grid.tight_layout()
+    seeds = data.groupby("model")["run"].nunique()
+    ones = sorted(m for m, k in seeds.items() if k == 1)
+    headline(
+        grid.figure,
+        f"{labels.experiment_title(experiment)}, {labels.stage_words(stage)}: "
+        "what SAC logged while training",
+        f"line: median over seeds per step bin; band: {labels.INTERVAL_IQR}; "
+        f"{labels.n_seeds(seeds)} per model"
+        + (f"; {NO_INTERVAL} for {', '.join(ones)}" if ones else ""),
+    )
+    return grid.figure

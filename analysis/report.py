@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from analysis import aggregate, labels, stats, tables
+from analysis import aggregate, diagnostics, labels, stats, tables
 from analysis.load import RunTable, load_runs, only_arms, relative_to, same_task
 from morph.cli import HelpFormatter
 
@@ -256,6 +256,21 @@ def build_report(
                 f"transfer_curves_{exp}",
                 f"{labels.experiment_title(exp)}: success on the target vs env steps "
                 f"(median, {labels.INTERVAL_IQR})",
+            )
+
+    # What SAC logged while training: how a group learnt, dipped or collapsed.
+    diag = diagnostics.run_curves(table)
+    if diag.empty:
+        rep.notes.append("training diagnostics: no run has training metrics; skipped")
+    else:
+        diagnostics.summary(diag).to_csv(out / "training_diagnostics.csv", index=False)
+        rep.files.append(out / "training_diagnostics.csv")
+        for (exp, stage), g in diag.groupby(["experiment", "stage"], sort=True):
+            rep.figure(
+                figures.training_diagnostics(g, diagnostics.DIAGNOSTICS, str(exp), str(stage)),
+                f"training_diagnostics_{exp}_{stage}",
+                f"{labels.experiment_title(exp)}, {labels.stage_words(stage)}: training "
+                f"diagnostics per model (median, {labels.INTERVAL_IQR})",
             )
 
     # Paper numbers.

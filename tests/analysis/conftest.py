@@ -35,11 +35,13 @@ def _make_run(
     preset: str | None = None,
     suffix: str = "",
     config: Mapping[str, object] | None = None,
+    rows: Sequence[tuple[int, str, str, float]] = (),
 ) -> Path:
     """One run directory: ``curve`` is (step, success_rate) on ``target``; ``evals`` the eval.csv.
 
     ``suffix`` ends the directory name (as a sweep's hash does), ``config`` adds or replaces
-    ``config.json`` keys.
+    ``config.json`` keys, ``rows`` adds ``(step, morphology, metric, value)`` rows to
+    ``metrics.csv`` after the curve's.
     """
     model = f"{backbone}-{preset}" if preset else backbone
     run_dir = root / experiment / stage / f"{model}-{condition}-s{seed}{suffix}"
@@ -75,6 +77,8 @@ def _make_run(
             step / 100.0,
             [(target or "env1", "success_rate", value), ("all", "critic_loss", 1.0)],
         )
+    for step, morphology, metric, value in rows:
+        writer.write(step, step / 100.0, [(morphology, metric, value)])
     writer.close()
     if evals is not None:
         write_eval_csv(

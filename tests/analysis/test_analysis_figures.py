@@ -72,7 +72,7 @@ def drawn(tmp_path: Path, make_run, crossing_curve, monkeypatch) -> dict[str, di
 
 
 def test_every_figure_is_titled_in_words_with_seeds_and_interval_kind(drawn) -> None:
-    assert len(drawn) == 8, sorted(drawn)
+    assert len(drawn) == 9, sorted(drawn)
     for stem, fig in drawn.items():
         words = fig["texts"]
         assert A not in words and "finetune" not in words, stem  # ids stay in file names
@@ -128,3 +128,12 @@ def test_heatmap_and_mean_bars_state_seeds_and_use_the_runs_spelling(drawn) -> N
     bars = drawn[f"mean_success_{A}_pretrain"]["texts"]
     assert "ours: gru (n = 3 seeds per bar)" in bars and "paper (reported)" in bars
     assert "n = 1: no interval" in bars  # mlp, one seed
+
+
+def test_training_diagnostics_name_each_panel_and_the_models_without_a_band(drawn) -> None:
+    words = drawn[f"training_diagnostics_{A}_finetune"]["texts"]
+    assert "Transfer 2+4 \u2192 3 links, fine-tuning: what SAC logged while training" in words
+    assert "evaluation success, mean over arms (%)" in words  # the one diagnostic these runs log
+    assert "temperature" not in words  # a diagnostic no run logged gets no empty panel
+    assert "gru scratch" in words and "n = 1\u20133 seeds per model" in words
+    assert "n = 1: no interval for mlp pretrained-2+4, mlp pretrained-4, mlp scratch" in words

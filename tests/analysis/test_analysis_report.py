@@ -82,6 +82,7 @@ def test_report_writes_figures_tables_and_provenance(runs_root: Path, tmp_path: 
         "success_heatmap_d_domain_randomisation_train",
         "mean_success_d_domain_randomisation_train",
         "success_heatmap_a_transfer_2+4_to_3_pretrain",
+        "training_diagnostics_a_transfer_2+4_to_3_finetune",
         "backbones_aggregates",
         "backbones_improvement_probability",
         "backbones_performance_profile",
