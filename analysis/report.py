@@ -239,6 +239,12 @@ def build_report(
         rep.notes.append("final success: no eval.csv rows; skipped")
     else:
         rep.table(final, "final_success", "Final success (%), over seeds")
+        rep.table(
+            aggregate.condition_intervals(table, reps, seed),
+            "condition_iqm",
+            f"IQM of final success (%) per model and arm over its seeds (rliable, 95 % bootstrap "
+            f"CIs, {reps} reps, seed {seed}; none over one seed)",
+        )
 
     # Transfer curves.
     curves = stats.align_curves(stats.target_curves(table))

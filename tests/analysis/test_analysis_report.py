@@ -92,6 +92,8 @@ def test_report_writes_figures_tables_and_provenance(runs_root: Path, tmp_path: 
             assert path.exists() and path.stat().st_size > 1000, path
         assert (out / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert (out / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-"
+    cells = pd.read_csv(out / "condition_iqm.csv")  # per model and arm, over its seeds
+    assert {"iqm_pct", "ci_low_pct", "ci_high_pct", "n"} <= set(cells.columns)
     command = "python -m analysis.report " + " ".join(argv)
     for md in out.glob("*.md"):
         assert command in md.read_text(), md.name

@@ -340,3 +340,32 @@ def test_auc_counts_an_evaluation_at_a_step_once(tmp_path: Path, make_run) -> No
              seed=0, target="env4", curve=curve, evals={"env4": 0.9})  # fmt: skip
     auc = aggregate.score_matrices(load_runs(tmp_path), score="auc")
     assert np.allclose(auc.scores["gru"][:, 0], [100 * 0.9 / 2])
+
+
+def test_condition_intervals_are_each_cells_iqm_over_its_seeds(tmp_path: Path, make_run) -> None:
+    # gru: four seeds on env4 (10, 20, 30, 90 %) and on env1; mlp: one seed.
+    for backbone, values in (("gru", [0.1, 0.2, 0.3, 0.9]), ("mlp", [0.5])):
+        for seed, v in enumerate(values):
+            make_run(
+                tmp_path,
+                experiment="x",
+                stage="ft",
+                condition="scratch",
+                backbone=backbone,
+                seed=seed,
+                evals={"env4": v, "env1": 1.0 - v},
+            )
+    cells = aggregate.condition_intervals(load_runs(tmp_path), reps=200, seed=0)
+    cells = cells.set_index(["backbone", "morphology"])
+    assert len(cells) == 4
+    gru = cells.loc[("gru", "env4")]
+    assert gru["n"] == 4
+    assert gru["iqm_pct"] == pytest.approx(25.0)  # the middle half: 20 and 30 %
+    assert gru["iqm_pct"] == pytest.approx(scipy.stats.trim_mean([10, 20, 30, 90], 0.25))
+    assert 10.0 <= gru["ci_low_pct"] < 25.0 < gru["ci_high_pct"] <= 90.0
+    assert cells.loc[("gru", "env1"), "iqm_pct"] == pytest.approx(75.0)
+    mlp = cells.loc[("mlp", "env4")]
+    assert mlp["n"] == 1 and mlp["iqm_pct"] == pytest.approx(50.0)
+    assert np.isnan(mlp["ci_low_pct"]) and np.isnan(mlp["ci_high_pct"])  # no interval over one
+    again = aggregate.condition_intervals(load_runs(tmp_path), reps=200, seed=0)
+    assert again.set_index(["backbone", "morphology"]).equals(cells)  # seeded
