@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.load import RunTable
+from analysis.stats import FINAL_KEYS, no_interval
 
 TASK_KEYS: tuple[str, ...] = ("experiment", "stage", "condition", "variant", "morphology")
 """Columns that identify one task (``variant``: which group of seeds, :mod:`analysis.load`)."""
@@ -190,48 +191,46 @@ def aggregate_intervals(
     return pd.DataFrame(rows), point, interval
 
 
-CELL_KEYS: tuple[str, ...] = ("experiment", "stage", "backbone", *TASK_KEYS[2:])
-"""Columns of one condition cell: a model (backbone, condition, variant) on one arm."""
-
-
 def condition_intervals(
     table: RunTable, reps: int = DEFAULT_REPS, seed: int = DEFAULT_BOOTSTRAP_SEED
 ) -> pd.DataFrame:
-    """The IQM of final success (%) over the seeds of every condition cell (:data:`CELL_KEYS`),
-    with a 95 % bootstrap interval over those seeds (rliable, one task per cell).
+    """The IQM of final success (%) over the seeds of every cell of the final-success table
+    (:data:`analysis.stats.FINAL_KEYS`: a model on one arm), with a 95 % bootstrap interval over
+    those seeds (rliable, one task per cell).
 
     Where the backbone comparison pools tasks, this is the per-condition statistic a transfer
     table reports beside each run's Wilson interval: how far the seeds of one model on one arm
-    spread. A cell of one run has NaN bounds. Columns: :data:`CELL_KEYS`, ``n``, ``iqm_pct``,
-    ``ci_low_pct``, ``ci_high_pct``.
+    spread (with two or three seeds the IQM is their mean and the interval their range). A cell of
+    one run has NaN bounds. Columns: ``FINAL_KEYS``, ``n``, ``iqm_pct``, ``ci_low_pct``,
+    ``ci_high_pct``.
     """
     from rliable import library as rly
-    from rliable import metrics
 
-    columns = [*CELL_KEYS, "n", "iqm_pct", "ci_low_pct", "ci_high_pct"]
+    columns = [*FINAL_KEYS, "n", "iqm_pct", "ci_low_pct", "ci_high_pct"]
     if table.evals.empty:
         return pd.DataFrame(columns=columns)
     ev = table.with_runs(table.evals)
     ev = ev.assign(score=100.0 * ev["success_rate"].astype(float))
     cells: dict[str, np.ndarray] = {}
     keys: dict[str, tuple[object, ...]] = {}
-    for key, g in ev.groupby(list(CELL_KEYS), dropna=False, sort=True):
+    for key, g in ev.groupby(list(FINAL_KEYS), dropna=False, sort=True):
         per_seed = g.groupby("seed")["score"].mean().to_numpy(dtype=float)  # [seeds]
         name = "\x1f".join(map(str, key))
         cells[name] = per_seed[:, None]  # [seeds, 1]
         keys[name] = key
+    iqm = aggregate_functions()["IQM"]
 
-    def iqm(x: np.ndarray) -> np.ndarray:
-        return np.array([metrics.aggregate_iqm(x)])
+    def aggregate(x: np.ndarray) -> np.ndarray:
+        return np.array([iqm(x)])  # type: ignore[operator]
 
     with seeded_numpy(seed):
-        point, interval = rly.get_interval_estimates(cells, iqm, reps=reps)
-    rows = []
-    for name, key in keys.items():
-        n = cells[name].shape[0]
-        low, high = (np.nan, np.nan) if n < 2 else (interval[name][0, 0], interval[name][1, 0])
-        rows.append((*key, n, float(point[name][0]), float(low), float(high)))
-    return pd.DataFrame(rows, columns=columns)
+        point, interval = rly.get_interval_estimates(cells, aggregate, reps=reps)
+    rows = [
+        (*key, cells[n].shape[0], float(point[n][0]), interval[n][0, 0], interval[n][1, 0])
+        for n, key in keys.items()
+    ]
+    out = pd.DataFrame(rows, columns=columns)
+    return no_interval(out, ["ci_low_pct", "ci_high_pct"])
 
 
 def improvement_probabilities(

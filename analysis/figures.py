@@ -621,9 +621,11 @@ def training_diagnostics(
     median over seeds per step bin; band: 25-75 % of seeds (none over one seed).
     """
     shown = [d for d in diagnostics if (curves["metric"] == d.metric).any()]
+    model = curves["backbone"].astype(str) + " " + model_names(curves)
+    if curves["target"].nunique(dropna=False) > 1:  # groups that differ by target only
+        model = model + " on " + curves["target"].astype(str)
     data = curves.assign(
-        model=curves["backbone"].astype(str) + " " + model_names(curves),
-        panel=curves["metric"].map({d.metric: d.label for d in shown}),
+        model=model, panel=curves["metric"].map({d.metric: d.label for d in shown})
     )
     order = [d.label for d in shown]
     models = sorted(data["model"].unique())

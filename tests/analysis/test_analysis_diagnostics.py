@@ -40,7 +40,7 @@ def test_each_step_is_the_mean_over_arms_and_temperature_groups(tmp_path: Path, 
     curves = diagnostics.run_curves(load_runs(tmp_path), bins=4)
     assert _one(curves, "success_rate", bin=100)["value"].tolist() == pytest.approx([40.0])
     assert _one(curves, "alpha", bin=100)["value"].tolist() == pytest.approx([0.2])
-    q = _one(curves, "q_mean")
+    q = _one(curves, "q_mean")  # bins of 100 steps; where no seed logged, no bin
     assert q["bin"].tolist() == [100, 400]
     assert q["value"].tolist() == pytest.approx([-2.0, 5.0])
     assert "critic_loss" not in set(curves["metric"])  # logged, but not a drawn diagnostic
@@ -65,15 +65,69 @@ def test_uneven_training_rows_fall_into_shared_bins(tmp_path: Path, make_run) ->
         )
     curves = diagnostics.run_curves(load_runs(tmp_path), bins=4)
     train = _one(curves, "train_success_rate")
-    assert sorted(train[train["seed"] == 0]["bin"]) == [50, 75, 100]
-    assert sorted(train[train["seed"] == 1]["bin"]) == [25, 100]
+    assert train[train["seed"] == 0]["bin"].tolist() == [50, 75, 100]  # from its first bin on
+    seed1 = train[train["seed"] == 1]
+    assert seed1["bin"].tolist() == [25, 50, 75, 100]
+    assert seed1["value"].tolist() == pytest.approx([0.0, 50 / 3, 100 / 3, 50.0])  # interpolated
     s = diagnostics.summary(curves)
     s = s[s["metric"] == "train_success_rate"].set_index("bin")
     assert s.loc[100, "n"] == 2
     assert s.loc[100, "median"] == pytest.approx(75.0)  # seeds at 100 % and 50 %
     assert s.loc[100, "q25"] == pytest.approx(62.5)
-    assert s.loc[50, "n"] == 1
-    assert np.isnan(s.loc[50, "q25"]) and np.isnan(s.loc[50, "q75"])  # no band over one seed
+    assert s.loc[50, "n"] == 2  # every seed has a value where both ran
+    assert s.loc[25, "n"] == 1
+    assert np.isnan(s.loc[25, "q25"]) and np.isnan(s.loc[25, "q75"])  # no band over one seed
+
+
+def test_a_bin_weights_training_episodes_and_keeps_step_zero_apart(
+    tmp_path: Path, make_run
+) -> None:
+    make_run(
+        tmp_path,
+        experiment="a_transfer_2+4_to_3",
+        stage="finetune",
+        condition="pretrained-2+4",
+        backbone="gru",
+        seed=0,
+        total_steps=100,
+        rows=[
+            # one bin (width 25): 3 of 3 episodes on env1, 0 of 1 on env4 -> 75 %, not 50 %
+            (10, "env1", "train_success_rate", 1.0),
+            (10, "env1", "episodes", 3.0),
+            (20, "env4", "train_success_rate", 0.0),
+            (20, "env4", "episodes", 1.0),
+            (100, "env4", "train_success_rate", 0.5),  # no episode count: weight 1
+            (0, "env4", "success_rate", 0.8),  # before the first update: a bin of its own
+            (20, "env4", "success_rate", 0.2),
+            (100, "env4", "success_rate", 0.3),
+            (100, "env4", "success_rate", 0.9),  # the same step again (a resume): last wins
+        ],
+    )
+    curves = diagnostics.run_curves(load_runs(tmp_path), bins=4)
+    train = _one(curves, "train_success_rate").set_index("bin")["value"]
+    assert train[25] == pytest.approx(75.0)
+    assert train[100] == pytest.approx(50.0)
+    assert "episodes" not in set(curves["metric"])
+    evals = _one(curves, "success_rate").set_index("bin")["value"]
+    assert evals[0] == pytest.approx(80.0) and evals[25] == pytest.approx(20.0)
+    assert evals[100] == pytest.approx(90.0)
+
+
+def test_each_experiment_and_stage_has_its_own_bins(tmp_path: Path, make_run) -> None:
+    for stage, steps in (("pretrain", 1000), ("finetune", 100)):
+        make_run(
+            tmp_path,
+            experiment="a_transfer_2+4_to_3",
+            stage=stage,
+            condition="x",
+            backbone="gru",
+            seed=0,
+            total_steps=steps,
+            rows=[(steps // 4 * k, "all", "q_mean", float(k)) for k in range(1, 5)],
+        )
+    curves = diagnostics.run_curves(load_runs(tmp_path), bins=4)
+    bins = curves.groupby("stage")["bin"].apply(list).to_dict()
+    assert bins == {"finetune": [25, 50, 75, 100], "pretrain": [250, 500, 750, 1000]}
 
 
 def test_no_training_metrics_and_bad_bins(tmp_path: Path, make_run) -> None:
