@@ -63,7 +63,7 @@ sizes:
   # The morph rows, CPU-sized, one core per run: the default recipe (morph2, morph/recipes.py)
   # at the gru's default preset, 5 seeds; 60k arm-steps of pretraining per arm and 40k on each
   # target, evaluated every 2.5k steps (morph2 first reads 90 % on the 3-link arm from scratch at
-  # about 17.5k, so a 10k grid could not resolve a pretrained model's gain). About 2 h per seed on
+  # about 17.5k, so a 10k grid could not resolve a pretrained model's gain). About 1 h per seed on
   # one core of a 2-core CPU.
   cpu-morph:
     args:
