@@ -113,19 +113,31 @@ def _is_plain_sac(recipe: object) -> bool:
 
 
 def model_label(
-    backbone: object, preset: object, recipe: object = None, token_units: object = None
+    backbone: object,
+    preset: object,
+    recipe: object = None,
+    token_units: object = None,
+    overrides: Sequence[str] = (),
 ) -> str:
     """``gru`` for the default preset (or none recorded), else ``gru[paper]``, ``mlp[tiny]``...,
-    then ``+RECIPE`` for a run that did not train with plain SAC (``gru+morph``), then ``+reach``
-    for networks that read their tokens in units of the arm's reach (``sac.token_units``).
+    then the network overrides the run applied to its preset, sorted and space-separated
+    (``gnn(hidden=60 shared_rounds=false)``), then
+    ``+RECIPE`` for a run that did not train with plain SAC (``gru+morph``), then ``+reach`` for
+    networks that read their tokens in units of the arm's reach (``sac.token_units``).
 
     Runs of one backbone at different sizes, trained by different recipes or reading their
     inputs in other units, are different models; the label keeps them apart in every table and
-    figure.
+    figure, and the backbone comparison (rliable aggregates, probability of improvement) sets
+    them side by side. ``overrides`` should hold only fields that change the network, not how it
+    computes (:func:`network_overrides`).
     """
     label = str(backbone)
     if preset is not None and preset != "" and preset != DEFAULT_PRESET:
         label = f"{label}[{preset}]"
+    if overrides:
+        # rliable keys backbone pairs as "x,y", so a label holds no comma
+        fields = sorted(str(o).replace(",", ";") for o in overrides)
+        label = f"{label}({' '.join(fields)})"
     if recipe is not None and not _is_plain_sac(recipe):
         label = f"{label}+{recipe}"
     if token_units is not None and token_units != "metres":
@@ -290,6 +302,18 @@ def _network_key(config: Mapping[str, Any]) -> tuple[dict[str, Any] | None, tupl
     except (ValueError, KeyError, TypeError):
         execution = ()  # a config today's code refuses: the file as written
     return {k: v for k, v in network.items() if k not in execution}, execution
+
+
+def network_overrides(config: Mapping[str, Any]) -> list[str]:
+    """The ``FIELD=VALUE`` backbone overrides of a run's ``config.json`` that change its network,
+    sorted: its ``backbone_overrides`` without the backbone config's execution fields (the gated
+    ``gnn``'s ``graph``, which computes the same function either way)."""
+    given = config.get("backbone_overrides")
+    if not isinstance(given, list) or not given:
+        return []
+    _, execution = _network_key(config)
+    kept = [str(o).strip() for o in given if str(o).partition("=")[0].strip() not in execution]
+    return sorted(kept)
 
 
 def _effective(
@@ -554,6 +578,7 @@ def load_runs(
                 config.get("preset"),
                 config.get("recipe"),
                 (config.get("sac") or {}).get("token_units"),
+                network_overrides(config),
             ),
             "preset": config.get("preset"),
             "seed": int(config.get("seed", tags.get("seed", -1))),

@@ -254,6 +254,48 @@ def test_model_label_names_preset_and_recipe() -> None:
     assert model_label("gru", "default", "morph2", "metres") == "gru+morph2"
 
 
+def test_model_label_names_the_network_overrides_sorted() -> None:
+    assert model_label("gnn", "default", "morph2", None, ["shared_rounds=false", "hidden=60"]) == (
+        "gnn(hidden=60 shared_rounds=false)+morph2"
+    )
+    assert model_label("gru", "paper", None, "reach", ["gru_hidden=16"]) == (
+        "gru[paper](gru_hidden=16)+reach"
+    )
+    assert model_label("gru", "default", "morph2", None, []) == "gru+morph2"
+
+
+def test_runs_with_network_overrides_are_their_own_model(tmp_path: Path, make_run) -> None:
+    """A run that resized its preset (the parameter-matched rows) is labelled apart, so the
+    backbone comparison sets it beside the preset's runs; an override that changes only how the
+    network computes (the gated gnn's ``graph``) does not split the label."""
+    gated = {"conv": "gated", "hidden": 48, "rounds": 3, "head_layers": 1}
+    for seed, overrides, network in (
+        (0, [], gated),
+        (1, ["graph=sparse"], {**gated, "graph": "sparse"}),
+        (0, ["shared_rounds=false", "hidden=60"], {**gated, "hidden": 60, "shared_rounds": False}),
+    ):
+        make_run(
+            tmp_path,
+            experiment="f",
+            stage="scratch",
+            condition="scratch",
+            backbone="gnn",
+            seed=seed,
+            evals={"env4": 0.5},
+            suffix=f"-{len(overrides)}",
+            config={"backbone_overrides": overrides, "backbone_config": network},
+        )
+    labels = load_runs(tmp_path).runs.sort_values(["backbone", "seed"])["backbone"].tolist()
+    assert labels == ["gnn", "gnn", "gnn(hidden=60 shared_rounds=false)"]
+    out = tmp_path / "report"
+    assert main([str(tmp_path), "--out", str(out), "--reps", "5"]) == 0
+    pairs = pd.read_csv(out / "backbones_improvement_probability.csv")
+    assert {"gnn", "gnn(hidden=60 shared_rounds=false)"} <= set(pairs.iloc[:, 0]) | set(
+        pairs.iloc[:, 1]
+    )
+    assert model_label("mlp", None, None, None, ["widths=[64,64]"]) == "mlp(widths=[64;64])"
+
+
 def test_where_accepts_any_value_given_for_a_key_and_every_key(tmp_path: Path, make_run) -> None:
     """``--where`` as ``morph.sweep`` reads it: a key given twice accepts either value; different
     keys must all match."""
