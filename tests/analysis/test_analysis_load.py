@@ -262,6 +262,8 @@ def test_model_label_names_the_network_overrides_sorted() -> None:
         "gru[paper](gru_hidden=16)+reach"
     )
     assert model_label("gru", "default", "morph2", None, []) == "gru+morph2"
+    # rliable keys backbone pairs as "x,y": a comma inside a value must not reach the label
+    assert model_label("mlp", None, None, None, ["widths=[64,64]"]) == "mlp(widths=[64;64])"
 
 
 def test_runs_with_network_overrides_are_their_own_model(tmp_path: Path, make_run) -> None:
@@ -293,7 +295,6 @@ def test_runs_with_network_overrides_are_their_own_model(tmp_path: Path, make_ru
     assert {"gnn", "gnn(hidden=60 shared_rounds=false)"} <= set(pairs.iloc[:, 0]) | set(
         pairs.iloc[:, 1]
     )
-    assert model_label("mlp", None, None, None, ["widths=[64,64]"]) == "mlp(widths=[64;64])"
 
 
 def test_where_accepts_any_value_given_for_a_key_and_every_key(tmp_path: Path, make_run) -> None:
