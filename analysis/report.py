@@ -41,6 +41,7 @@ import pandas as pd
 from analysis import aggregate, diagnostics, labels, stats, tables
 from analysis.load import RunTable, load_runs, only_arms, relative_to, same_task
 from morph.cli import HelpFormatter
+from morph.provenance import git_commit
 
 PROFILE_TAUS: int = 21
 """Thresholds (% success) of the performance profiles: ``np.linspace(0, 100, PROFILE_TAUS)``."""
@@ -139,6 +140,8 @@ class _Report:
         self.files: list[Path] = []
         self.sections: list[str] = []
         self.notes: list[str] = []
+        # Read before anything is written: a rebuild rewrites tracked outputs.
+        self.commit = git_commit()
 
     def table(
         self, frame: pd.DataFrame, stem: str, title: str, floatfmt: str = ".1f", note: str = ""
@@ -575,14 +578,13 @@ def _provenance_md(
     rep: _Report, table: RunTable, reps: int, seed: int, threshold: float, paper: Path
 ) -> str:
     import morph
-    from morph.provenance import git_commit
 
     lines = [
         "# Provenance",
         "",
         f"- command: `{rep.command}`",
         f"- date (UTC): {rep.date}",
-        f"- morph version: {morph.__version__}, commit {git_commit()}",
+        f"- morph version: {morph.__version__}, commit {rep.commit}",
         f"- runs directory: {table.root}",
         f"- bootstrap: {reps} replications, numpy global seed {seed}",
         f"- sample-complexity threshold: {threshold}",

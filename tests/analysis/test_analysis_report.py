@@ -325,6 +325,26 @@ def test_a_second_report_removes_what_only_the_first_wrote(runs_root: Path, tmp_
     assert (out / "README.md").exists() and (tmp_path / "x.md").exists()
 
 
+def test_the_commit_is_read_before_any_output_is_written(
+    runs_root: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A rebuild rewrites tracked outputs; read after them, every rebuilt report read "+dirty".
+    import analysis.report
+
+    out = tmp_path / "report"
+    seen: list[list[str]] = []
+
+    def commit() -> str:
+        seen.append(sorted(p.name for p in out.glob("*")) if out.exists() else [])
+        return "abc1234"
+
+    monkeypatch.setattr(analysis.report, "git_commit", commit)
+    where = ["--where", "experiment=d_domain_randomisation"]
+    assert main([str(runs_root), "--out", str(out), "--reps", "20", *where]) == 0
+    assert seen == [[]]
+    assert "commit abc1234\n" in (out / "PROVENANCE.md").read_text()
+
+
 def test_same_task_compares_two_conditions_models_on_one_task(
     tmp_path: Path, make_run, capsys
 ) -> None:
