@@ -45,7 +45,8 @@ sizes:
   # keeps them apart by their networks). On the sparse graph (the same function as the default
   # preset's dense one): with networks for 6 links, the dense graph runs 5 rounds over 6 slots
   # for arms of 2-4 links, 1.5x the sparse graph's update time (docs/benchmarks.md, round 6);
-  # the sparse graph runs the longest arm's 3 rounds over real links only, about 70 min per run.
+  # the sparse graph runs the longest arm's 3 rounds over real links only, about 55 min per run
+  # on one core of the 2-core build machine.
   morph-gnn-auto-rounds:
     args:
       set: {backbone.rounds: auto, backbone.graph: sparse}
