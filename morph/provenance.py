@@ -9,7 +9,7 @@ from pathlib import Path
 # Paths whose edits do not change what the code computes: the documentation, including the
 # result reports a rebuild rewrites. A report rebuilt over its own tracked outputs, or beside an
 # edited page, is still the committed code's report.
-NOT_CODE = (":(exclude)docs", ":(exclude)*.md")
+NOT_CODE = (":(top,exclude)docs", ":(top,exclude)*.md")
 
 
 def git_commit(short: bool = True) -> str:
@@ -27,19 +27,12 @@ def describe(checkout: Path, short: bool = True) -> str:
         if out.returncode != 0:
             return "unknown"
         commit = out.stdout.strip()
-        top = subprocess.run(
-            ["git", "rev-parse", "--show-toplevel"],
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", ":/", *NOT_CODE],
             capture_output=True,
             text=True,
             timeout=10,
             cwd=checkout,
-        )
-        status = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no", "--", ".", *NOT_CODE],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            cwd=top.stdout.strip() if top.returncode == 0 else checkout,
         )
         dirty = status.returncode == 0 and bool(status.stdout.strip())
         return commit + ("+dirty" if dirty else "")
