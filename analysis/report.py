@@ -5,6 +5,8 @@ Writes under ``DIR``:
 * ``runs.{csv,md}``: the runs read (experiment, stage, condition, backbone, seed, group, ...);
 * ``seed_groups.{csv,md}``: the groups of runs pooled as seeds (:mod:`analysis.load`);
 * ``final_success.{csv,md}``: final success (``eval.csv``) over seeds per cell, in percent;
+  ``final_success_runs.csv`` and ``final_success_by_seed.{csv,md}``: each run's, one column per
+  seed, with its Wilson interval;
 * ``transfer_curves.csv`` and ``transfer_curves_<experiment>.{png,pdf}``: success on the target
   versus env steps, median and 25-75 percentiles over seeds, per condition;
 * ``sample_complexity_runs.csv``, ``sample_complexity.{csv,md}``,
@@ -242,6 +244,15 @@ def build_report(
         rep.notes.append("final success: no eval.csv rows; skipped")
     else:
         rep.table(final, "final_success", "Final success (%), over seeds")
+        per_run = stats.final_success_runs(table)
+        per_run.to_csv(out / "final_success_runs.csv", index=False)
+        rep.files.append(out / "final_success_runs.csv")
+        rep.table(
+            stats.seed_columns(per_run),
+            "final_success_by_seed",
+            "Final success (%) per seed: each run's final evaluation with its Wilson 95 % "
+            "interval (eval.csv)",
+        )
         rep.table(
             aggregate.condition_intervals(table, reps, seed),
             "condition_iqm",

@@ -300,6 +300,51 @@ def final_success(table: RunTable) -> pd.DataFrame:
     return no_interval(out[cols], ["q25_pct", "q75_pct"])
 
 
+def final_success_runs(table: RunTable) -> pd.DataFrame:
+    """Each run's final success (``eval.csv``) and its Wilson 95 % interval, in percent: one row
+    per cell of :data:`FINAL_KEYS` and seed (columns ``FINAL_KEYS, seed, run, episodes,
+    success_pct, ci_low_pct, ci_high_pct``)."""
+    cols = [*FINAL_KEYS, "seed", "run", "episodes", "success_pct", "ci_low_pct", "ci_high_pct"]
+    if table.evals.empty or table.runs.empty:
+        return pd.DataFrame(columns=cols)
+    ev = table.with_runs(table.evals)
+    ev = ev.assign(
+        success_pct=100.0 * ev["success_rate"].astype(float),
+        ci_low_pct=100.0 * ev["success_ci_low"].astype(float),
+        ci_high_pct=100.0 * ev["success_ci_high"].astype(float),
+    )
+    keys = [*FINAL_KEYS, "seed", "run"]
+    return ev[cols].sort_values(keys, kind="stable").reset_index(drop=True)
+
+
+def seed_columns(runs: pd.DataFrame, floatfmt: str = ".1f") -> pd.DataFrame:
+    """:func:`final_success_runs` as one row per cell and one column per seed (``seed 0``,
+    ``seed 1``, ...), each cell ``success [low, high]``; a seed a cell lacks is left empty.
+
+    A cell holds one run per seed (:mod:`analysis.load` keeps one run of a group per seed); where
+    two groups share a cell, their runs of a seed are joined by `` / `` rather than one dropped.
+    """
+    if runs.empty:
+        return pd.DataFrame(columns=list(FINAL_KEYS))
+
+    def cell(row: pd.Series) -> str:
+        pct, low, high = (
+            format(row[c], floatfmt) for c in ("success_pct", "ci_low_pct", "ci_high_pct")
+        )
+        return f"{pct} [{low}, {high}]"
+
+    text = runs.assign(text=runs.apply(cell, axis=1))
+    keys = list(FINAL_KEYS)
+    joined = (
+        text.groupby([*keys, "seed"], dropna=False, sort=True)["text"].agg(" / ".join).reset_index()
+    )
+    wide = joined.pivot(index=keys, columns="seed", values="text").fillna("")
+    seeds = sorted(wide.columns, key=int)
+    wide = wide[seeds]
+    wide.columns = [f"seed {s}" for s in seeds]
+    return wide.reset_index()
+
+
 def mean_over_environments(table: RunTable, experiment: str, stage: str) -> pd.DataFrame:
     """Per run of ``experiment`` / ``stage``: its final success (%) averaged over the
     morphologies its ``eval.csv`` has (columns ``run, backbone, condition, variant, seed,

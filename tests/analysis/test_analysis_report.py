@@ -159,6 +159,16 @@ def test_report_writes_figures_tables_and_provenance(runs_root: Path, tmp_path: 
     iqm = agg.loc[("mlp", "IQM")]
     assert iqm["ci_low_pct"] <= iqm["estimate_pct"] <= iqm["ci_high_pct"] and iqm["n_runs"] == 3
     final = pd.read_csv(out / "final_success.csv")
+    # the per-seed table has one row per final_success cell, its n seeds filled in
+    by_seed = pd.read_csv(out / "final_success_by_seed.csv", keep_default_na=False)
+    assert len(by_seed) == len(final)
+    seeds = [c for c in by_seed.columns if c.startswith("seed ")]
+    assert (by_seed[seeds] != "").sum(axis=1).to_list() == final["n"].to_list()
+    per_run = pd.read_csv(out / "final_success_runs.csv")
+    assert per_run["success_pct"].mean() == pytest.approx(
+        (final["mean_pct"] * final["n"]).sum() / final["n"].sum()
+    )
+    assert "## Final success (%) per seed" in (out / "report.md").read_text()
     # every cell of final_success is a task both backbones share, with 3 seeds each: the mean
     # over (run, task) is the mean of the cells' means, in % as in final_success
     assert agg.loc[("mlp", "Mean"), "estimate_pct"] == pytest.approx(

@@ -185,6 +185,63 @@ def test_final_success_mean_and_quartiles(transfer_root: Path) -> None:
     assert final.loc["scratch", "n"] == 4
 
 
+def test_final_success_runs_keep_each_seed_and_its_interval(transfer_root: Path) -> None:
+    runs = stats.final_success_runs(load_runs(transfer_root))
+    pre = runs[runs["condition"] == "pretrained-4"].set_index("seed")
+    assert list(pre.index) == [0, 1, 2, 3]
+    assert pre["success_pct"].to_list() == pytest.approx([80.0, 85.0, 90.0, 95.0])
+    assert (pre["ci_low_pct"] == 0.0).all() and (pre["ci_high_pct"] == 100.0).all()
+    assert (pre["episodes"] == 200).all()
+
+
+def test_seed_columns_one_column_per_seed_and_blank_where_missing(tmp_path: Path, make_run) -> None:
+    for seed, value in [(0, 0.5), (2, 0.25)]:
+        make_run(
+            tmp_path,
+            experiment="x",
+            stage="s",
+            condition="a",
+            backbone="gru",
+            seed=seed,
+            evals={"env4": value},
+        )
+    make_run(
+        tmp_path,
+        experiment="x",
+        stage="s",
+        condition="b",
+        backbone="gru",
+        seed=1,
+        evals={"env4": 1.0},
+    )
+    wide = stats.seed_columns(stats.final_success_runs(load_runs(tmp_path)))
+    wide = wide.set_index("condition")
+    assert [c for c in wide.columns if c.startswith("seed")] == ["seed 0", "seed 1", "seed 2"]
+    assert wide.loc["a", "seed 0"] == "50.0 [0.0, 100.0]"
+    assert wide.loc["a", "seed 1"] == ""  # condition a has no seed 1: left empty, not zero
+    assert wide.loc["a", "seed 2"] == "25.0 [0.0, 100.0]"
+    assert wide.loc["b", "seed 1"] == "100.0 [0.0, 100.0]"
+
+
+def test_seed_columns_join_rather_than_drop_two_runs_of_one_cell() -> None:
+    runs = pd.DataFrame(
+        [
+            {
+                **dict.fromkeys(stats.FINAL_KEYS, "k"),
+                "seed": 0,
+                "run": r,
+                "episodes": 200,
+                "success_pct": v,
+                "ci_low_pct": v - 1,
+                "ci_high_pct": v + 1,
+            }
+            for r, v in [("r1", 10.0), ("r2", 20.0)]
+        ]
+    )
+    wide = stats.seed_columns(runs)
+    assert wide["seed 0"].item() == "10.0 [9.0, 11.0] / 20.0 [19.0, 21.0]"
+
+
 def test_iqm_equals_trimmed_mean_and_is_reproducible() -> None:
     scores = np.arange(1.0, 9.0).reshape(4, 2) / 10.0  # [runs, tasks]
     point, _, _ = aggregate.aggregate_intervals({"a": scores}, reps=50, seed=3)
