@@ -57,6 +57,14 @@ sizes:
            set: {backbone.layers: 2, backbone.d_model: 72, backbone.ff: 144}}
     grid: {backbone: [transformer]}
     stages: {scratch: {args: {total_steps: 40000}}}
+  # The transformer at its default preset with the temperature starting at 0.03 instead of 1
+  # (sac.init_alpha): on the gru, morph2 with init_alpha 0.03 rose later but had no long dip
+  # (docs/results/probes, m2-alpha003); does it also spare the transformer its collapse?
+  morph-transformer-alpha003:
+    args: {recipe: morph2, eval_every: 2500, eval_episodes: 100,
+           set: {sac.init_alpha: 0.03}}
+    grid: {backbone: [transformer]}
+    stages: {scratch: {args: {total_steps: 40000}}}
   smoke:
     args:
       preset: tiny
