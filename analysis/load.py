@@ -118,31 +118,42 @@ def model_label(
     recipe: object = None,
     token_units: object = None,
     overrides: Sequence[str] = (),
+    sac_overrides: Sequence[str] = (),
 ) -> str:
     """``gru`` for the default preset (or none recorded), else ``gru[paper]``, ``mlp[tiny]``...,
     then the network overrides the run applied to its preset, sorted and space-separated
     (``gnn(hidden=60 shared_rounds=false)``), then
-    ``+RECIPE`` for a run that did not train with plain SAC (``gru+morph``), then ``+reach`` for
-    networks that read their tokens in units of the arm's reach (``sac.token_units``).
+    ``+RECIPE`` for a run that did not train with plain SAC (``gru+morph``), then the SAC
+    overrides it applied to its recipe (``transformer+morph2(init_alpha=0.03)``; a plain-SAC run
+    with overrides names its recipe, ``gru+sac(gamma=0.98)``), then ``+reach`` for networks that
+    read their tokens in units of the arm's reach (``sac.token_units``).
 
-    Runs of one backbone at different sizes, trained by different recipes or reading their
-    inputs in other units, are different models; the label keeps them apart in every table and
-    figure, and the backbone comparison (rliable aggregates, probability of improvement) sets
-    them side by side. ``overrides`` should hold only fields that change the network, not how it
-    computes (:func:`network_overrides`).
+    Runs of one backbone at different sizes, trained by different recipes or SAC settings, or
+    reading their inputs in other units, are different models; the label keeps them apart in
+    every table and figure, and the backbone comparison (rliable aggregates, probability of
+    improvement) sets them side by side. ``overrides`` should hold only fields that change the
+    network, not how it computes (:func:`network_overrides`), and ``sac_overrides`` only fields
+    that change what the update computes (:func:`training_overrides`).
     """
     label = str(backbone)
     if preset is not None and preset != "" and preset != DEFAULT_PRESET:
         label = f"{label}[{preset}]"
     if overrides:
-        # rliable keys backbone pairs as "x,y", so a label holds no comma
-        fields = sorted(str(o).replace(",", ";") for o in overrides)
-        label = f"{label}({' '.join(fields)})"
-    if recipe is not None and not _is_plain_sac(recipe):
+        label = f"{label}({_shown_fields(overrides)})"
+    if sac_overrides:
+        shown_recipe = LEGACY_RECIPE if recipe is None else recipe
+        label = f"{label}+{shown_recipe}({_shown_fields(sac_overrides)})"
+    elif recipe is not None and not _is_plain_sac(recipe):
         label = f"{label}+{recipe}"
     if token_units is not None and token_units != "metres":
         label = f"{label}+{token_units}"
     return label
+
+
+def _shown_fields(overrides: Sequence[str]) -> str:
+    """``FIELD=VALUE`` overrides sorted and space-separated for a label; rliable keys backbone
+    pairs as ``"x,y"``, so a label holds no comma (``widths=[64;64]``)."""
+    return " ".join(sorted(str(o).replace(",", ";") for o in overrides))
 
 
 def parameters(config: Mapping[str, Any]) -> str:
@@ -314,6 +325,20 @@ def network_overrides(config: Mapping[str, Any]) -> list[str]:
     _, execution = _network_key(config)
     kept = [str(o).strip() for o in given if str(o).partition("=")[0].strip() not in execution]
     return sorted(kept)
+
+
+def training_overrides(config: Mapping[str, Any]) -> list[str]:
+    """The ``FIELD=VALUE`` SAC overrides of a run's ``config.json`` that change what its update
+    computes, sorted: its ``sac_overrides`` with the derived ones, without the fields that change
+    only how it computes (:data:`SAME_UPDATE_SAC_FIELDS`) and without ``token_units``, which the
+    label shows as ``+reach``."""
+    derived = config.get("derived") or {}
+    return _effective(
+        config.get("sac_overrides"),
+        derived if isinstance(derived, dict) else {},
+        "sac",
+        ignore=(*SAME_UPDATE_SAC_FIELDS, "token_units"),
+    )
 
 
 def _effective(
@@ -579,6 +604,7 @@ def load_runs(
                 config.get("recipe"),
                 (config.get("sac") or {}).get("token_units"),
                 network_overrides(config),
+                training_overrides(config),
             ),
             "preset": config.get("preset"),
             "seed": int(config.get("seed", tags.get("seed", -1))),

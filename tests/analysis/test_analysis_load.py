@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from analysis import stats
-from analysis.load import group_key, load_runs, model_label, only_arms
+from analysis.load import group_key, load_runs, model_label, only_arms, training_overrides
 from analysis.report import main
 
 
@@ -50,13 +50,16 @@ def test_overrides_and_tags_enter_the_group_but_the_seed_tag_does_not(
     table = load_runs(tmp_path)
     by_seed = table.runs.set_index("seed")
     assert by_seed.loc[0, "group"] == by_seed.loc[1, "group"] != by_seed.loc[2, "group"]
-    assert by_seed.loc[2, "variant"] == "sac_overrides=sac.actor_lr=0.001"
-    assert by_seed.loc[0, "variant"] == "sac_overrides=[]"
+    # a SAC override makes another model (its label), not a variant of one
+    base = by_seed.loc[0, "backbone"]
+    assert by_seed.loc[1, "backbone"] == base
+    assert by_seed.loc[2, "backbone"].endswith("(sac.actor_lr=0.001)")
+    assert set(by_seed["variant"]) == {""}
     out = tmp_path / "report"
     assert main([str(tmp_path), "--out", str(out), "--reps", "5"]) == 0
-    seed_groups = pd.read_csv(out / "seed_groups.csv").set_index("variant")
-    assert seed_groups.loc["sac_overrides=[]", "seeds"] == "0, 1"
-    assert seed_groups.loc["sac_overrides=sac.actor_lr=0.001", "n"] == 1
+    seed_groups = pd.read_csv(out / "seed_groups.csv").set_index("backbone")
+    assert seed_groups.loc[base, "seeds"] == "0, 1"
+    assert seed_groups.loc[by_seed.loc[2, "backbone"], "n"] == 1
 
 
 def test_fine_tunes_from_their_own_seeds_pretrained_agent_are_one_group(
@@ -264,6 +267,66 @@ def test_model_label_names_the_network_overrides_sorted() -> None:
     assert model_label("gru", "default", "morph2", None, []) == "gru+morph2"
     # rliable keys backbone pairs as "x,y": a comma inside a value must not reach the label
     assert model_label("mlp", None, None, None, ["widths=[64,64]"]) == "mlp(widths=[64;64])"
+
+
+def test_model_label_names_the_sac_overrides_after_the_recipe() -> None:
+    assert model_label("transformer", "default", "morph2", None, [], ["init_alpha=0.03"]) == (
+        "transformer+morph2(init_alpha=0.03)"
+    )
+    # a plain-SAC run with overrides is no longer plain SAC: its label names the recipe
+    assert model_label("gru", None, None, None, [], ["tau=0.02", "gamma=0.98"]) == (
+        "gru+sac(gamma=0.98 tau=0.02)"
+    )
+    assert model_label("gnn", "default", "morph2", "reach", ["hidden=60"], ["init_alpha=0.1"]) == (
+        "gnn(hidden=60)+morph2(init_alpha=0.1)+reach"
+    )
+
+
+def test_training_overrides_keep_what_changes_the_update() -> None:
+    config = {
+        "sac_overrides": ["token_units=reach", "init_alpha=0.03", "fused=false"],
+        "derived": {"sac.fused": True, "sac.compile": True, "backbone.graph": "dense"},
+    }
+    # fused and compile change how the update computes, token_units is the label's +reach
+    assert training_overrides(config) == ["init_alpha=0.03"]
+    assert training_overrides({}) == []
+
+
+def test_runs_with_sac_overrides_are_their_own_model(tmp_path: Path, make_run) -> None:
+    """Two groups of one backbone and recipe that differ in a SAC setting are two models, not
+    two tasks of one: the comparison sets them side by side on the one task they share. The
+    fields that change only how the update computes (``fused``, derived by the automatic
+    compile) do not enter the label."""
+    for seed, sac_overrides, derived in (
+        (0, [], {"sac.fused": True}),
+        (1, [], {}),
+        (0, ["init_alpha=0.03"], {"sac.fused": True}),
+        (1, ["init_alpha=0.03"], {}),
+    ):
+        make_run(
+            tmp_path,
+            experiment="f",
+            stage="scratch",
+            condition="scratch",
+            backbone="transformer",
+            seed=seed,
+            evals={"env4": 0.5 + 0.1 * seed},
+            suffix=f"-{len(sac_overrides)}",
+            config={"recipe": "morph2", "sac_overrides": sac_overrides, "derived": derived},
+        )
+    runs = load_runs(tmp_path).runs.sort_values(["backbone", "seed"])
+    assert runs["backbone"].tolist() == [
+        "transformer+morph2",
+        "transformer+morph2",
+        "transformer+morph2(init_alpha=0.03)",
+        "transformer+morph2(init_alpha=0.03)",
+    ]
+    assert set(runs["variant"]) == {""}
+    out = tmp_path / "report"
+    assert main([str(tmp_path), "--out", str(out), "--reps", "5"]) == 0
+    aggregates = pd.read_csv(out / "backbones_aggregates.csv")
+    assert set(aggregates["n_tasks"]) == {1}
+    assert set(aggregates["n_runs"]) == {2}
 
 
 def test_runs_with_network_overrides_are_their_own_model(tmp_path: Path, make_run) -> None:
