@@ -97,7 +97,10 @@ def _step(module: nn.Module, inputs: Sequence[torch.Tensor]) -> Callable[[], Non
     def step() -> None:
         module.zero_grad(set_to_none=True)
         out = module(*inputs)
-        loss = sum(o.sum() for o in out) if isinstance(out, tuple) else out.sum()
+        if isinstance(out, tuple):
+            loss = torch.stack([o.sum() for o in out]).sum()  # [] over every output
+        else:
+            loss = out.sum()  # []
         loss.backward()
 
     return step
