@@ -90,6 +90,31 @@ sizes:
     stages:
       pretrain: {args: {total_steps: 100000}}
       finetune: {args: {total_steps: 40000}}
+  # The backbone comparison's 2+4 -> 3 cell at matched parameters: cpu-morph with the gnn and
+  # the transformer resized as in baselines/f_learning_env4.yaml's morph-matched-* (each network
+  # within 20 % of the gru's, tests/sweep/test_sweep_spec.py checks it), 3 seeds. Zero-shot first:
+  # --where condition=train-2+4; the fine-tunes from them with --where condition=pretrained-2+4.
+  # About 40-50 min per pretraining on one core of a 2-core CPU.
+  cpu-morph-matched-gnn:
+    args:
+      preset: default
+      recipe: morph2
+      eval_every: 10000
+      set: {backbone.hidden: 60, backbone.shared_rounds: false}
+    grid: {backbone: [gnn], seed: [0, 1, 2]}
+    stages:
+      pretrain: {args: {total_steps: 100000}}
+      finetune: {args: {total_steps: 40000}}
+  cpu-morph-matched-transformer:
+    args:
+      preset: default
+      recipe: morph2
+      eval_every: 10000
+      set: {backbone.layers: 2, backbone.d_model: 72, backbone.ff: 144}
+    grid: {backbone: [transformer], seed: [0, 1, 2]}
+    stages:
+      pretrain: {args: {total_steps: 100000}}
+      finetune: {args: {total_steps: 40000}}
   # cpu-morph with the networks reading tokens in units of the arm's reach (sac.token_units,
   # morph/sac/units.py), which makes the randomised agent blind to scale: does it also keep the
   # zero-shot transfer from 2 and 4 links of L to 3, whose links are a different fraction of the

@@ -54,6 +54,23 @@ sizes:
     grid:
       backbone: [gru, mlp, gnn, transformer]
       seed: [0, 1, 2, 3, 4]
+  # The backbone comparison's randomisation cell at matched parameters: cpu-morph with the gnn
+  # and the transformer resized as in baselines/f_learning_env4.yaml's morph-matched-* (each
+  # network within 20 % of the gru's), 3 seeds; run the randomised agents: --where condition=dr.
+  cpu-morph-matched-gnn:
+    args:
+      preset: default
+      recipe: morph2
+      total_steps: 100000
+      set: {backbone.hidden: 60, backbone.shared_rounds: false}
+    grid: {backbone: [gnn], seed: [0, 1, 2]}
+  cpu-morph-matched-transformer:
+    args:
+      preset: default
+      recipe: morph2
+      total_steps: 100000
+      set: {backbone.layers: 2, backbone.d_model: 72, backbone.ff: 144}
+    grid: {backbone: [transformer], seed: [0, 1, 2]}
   smoke:
     args:
       preset: tiny

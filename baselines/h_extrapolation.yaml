@@ -60,6 +60,19 @@ sizes:
       set: {sac.token_units: reach}
     grid: {backbone: [gru], seed: [0, 1, 2]}
     stages: {train: {args: {total_steps: 100000}}}
+  # The extrapolation cell at matched parameters: size morph with the gnn and the transformer
+  # resized as in baselines/f_learning_env4.yaml's morph-matched-* (each network within 20 % of
+  # the gru's; neither count depends on the number of slots), 3 seeds.
+  morph-matched-gnn:
+    args:
+      set: {backbone.hidden: 60, backbone.shared_rounds: false}
+    grid: {backbone: [gnn], seed: [0, 1, 2]}
+    stages: {train: {args: {total_steps: 100000}}}
+  morph-matched-transformer:
+    args:
+      set: {backbone.layers: 2, backbone.d_model: 72, backbone.ff: 144}
+    grid: {backbone: [transformer], seed: [0, 1, 2]}
+    stages: {train: {args: {total_steps: 100000}}}
   smoke:
     args:
       preset: tiny

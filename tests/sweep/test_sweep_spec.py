@@ -389,8 +389,20 @@ def test_the_extrapolation_split_tests_outside_what_it_trains_on() -> None:
     assert sum(inside(m) for m in arms) >= 3  # and arms inside the training distribution
 
 
-@pytest.mark.parametrize("size", ["morph-matched-gnn", "morph-matched-transformer"])
-def test_the_matched_rows_have_the_grus_parameter_budget(size: str) -> None:
+MATCHED_SIZES = [
+    ("f_learning_env4", "morph-matched-gnn"),
+    ("f_learning_env4", "morph-matched-transformer"),
+    ("a_transfer_2+4_to_3", "cpu-morph-matched-gnn"),
+    ("a_transfer_2+4_to_3", "cpu-morph-matched-transformer"),
+    ("d_domain_randomisation", "cpu-morph-matched-gnn"),
+    ("d_domain_randomisation", "cpu-morph-matched-transformer"),
+    ("h_extrapolation", "morph-matched-gnn"),
+    ("h_extrapolation", "morph-matched-transformer"),
+]
+
+
+@pytest.mark.parametrize(("experiment", "size"), MATCHED_SIZES)
+def test_the_matched_rows_have_the_grus_parameter_budget(experiment: str, size: str) -> None:
     from morph.backbones import count_parameters, get_backbone
     from morph.backbones.base import BackboneSpec
     from morph.config import apply_overrides
@@ -404,15 +416,39 @@ def test_the_matched_rows_have_the_grus_parameter_budget(size: str) -> None:
         actor, critic = backbone.build_actor(spec, config), backbone.build_critic(spec, config)
         return count_parameters(actor), count_parameters(critic)
 
-    runs = load_sweep(BASELINES / "f_learning_env4.yaml", size=size).runs
-    assert len(runs) == 3
-    args = runs[0].command_args(Path("/r"))
-    overrides = [args[i + 1].partition(".")[2] for i, a in enumerate(args) if a == "--set"]
+    runs = load_sweep(BASELINES / f"{experiment}.yaml", size=size).runs
+    assert {r.args["seed"] for r in runs} == {"0", "1", "2"}
+    (backbone,) = {r.args["backbone"] for r in runs}
+    assert size.endswith(backbone)
+    overrides = [
+        f"{k.partition('.')[2]}={v}" for k, v in runs[0].sets.items() if k.startswith("backbone.")
+    ]
     assert overrides  # the size does change the network
-    actor, critic = counts(runs[0].args["backbone"], overrides)
+    actor, critic = counts(backbone, overrides)
     gru_actor, gru_critic = counts("gru", [])
     assert abs(actor / gru_actor - 1) <= 0.2 and abs(critic / gru_critic - 1) <= 0.2
     assert abs((actor + 2 * critic) / (gru_actor + 2 * gru_critic) - 1) <= 0.2
+
+
+@pytest.mark.parametrize(("experiment", "size"), MATCHED_SIZES)
+def test_a_matched_row_is_its_cells_default_row_resized(experiment: str, size: str) -> None:
+    """Every cell resizes a backbone the same way, and changes nothing else of the cell's default
+    rows (size morph or cpu-morph): the runs differ from them only by the backbone overrides."""
+    base = "morph" if size.startswith("morph-") else "cpu-morph"
+    matched = load_sweep(BASELINES / f"{experiment}.yaml", size=size).runs
+    (backbone,) = {r.args["backbone"] for r in matched}
+    f_runs = load_sweep(BASELINES / "f_learning_env4.yaml", size=f"morph-matched-{backbone}").runs
+    resize = {k: v for k, v in f_runs[0].sets.items() if k.startswith("backbone.")}
+    defaults = {
+        (r.stage, r.tags.get("condition"), r.args["seed"]): r
+        for r in load_sweep(BASELINES / f"{experiment}.yaml", size=base).runs
+        if r.args["backbone"] == backbone
+    }
+    for run in matched:
+        default = defaults[(run.stage, run.tags.get("condition"), run.args["seed"])]
+        assert dict(run.sets) == {**default.sets, **resize}
+        assert run.args == default.args
+        assert run.run_id != default.run_id
 
 
 def test_the_cpu_morph_sizes_are_one_protocol_and_share_run_ids() -> None:
