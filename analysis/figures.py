@@ -262,11 +262,18 @@ def sample_complexity_bars(
                 _whisker(ax, x, row["median"], row["q25"], row["q75"], int(row["n"]))
             hit = runs[runs["reached"].astype(bool)]
             miss = runs[~runs["reached"].astype(bool)]
-            ax.scatter(_spread(x, len(hit), 0.25 * step), hit["steps"], s=10, color="k", zorder=5)
+            # Without a bar, the note fills the slot's left part: the dots go right of it.
+            censored = bool(row["median_censored"])
+            dots = x + (0.2 if censored else 0.0) * step
             ax.scatter(
-                _spread(
-                    x + (0.2 if bool(row["median_censored"]) else 0.0) * step, len(miss), 0.2 * step
-                ),
+                _spread(dots, len(hit), (0.15 if censored else 0.25) * step),
+                hit["steps"],
+                s=10,
+                color="k",
+                zorder=5,
+            )
+            ax.scatter(
+                _spread(dots, len(miss), 0.2 * step),
                 miss["budget"],
                 s=22,
                 marker="^",

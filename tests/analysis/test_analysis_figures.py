@@ -137,3 +137,45 @@ def test_training_diagnostics_name_each_panel_and_the_models_without_a_band(draw
     assert "temperature" not in words  # a diagnostic no run logged gets no empty panel
     assert "gru scratch" in words and "n = 1\u20133 seeds per model" in words
     assert "n = 1: no interval for mlp pretrained-2+4, mlp pretrained-4, mlp scratch" in words
+
+
+def test_a_not_reached_note_leaves_room_for_the_runs_that_reached() -> None:
+    """A censored group (2 of 5 runs reached) has no bar: its dots are drawn beside its note,
+    never on it."""
+    import numpy as np
+    import pandas as pd
+    from matplotlib.collections import PathCollection
+
+    group = {"stage": "finetune", "target": "env4", "condition": "scratch", "backbone": "gru"}
+    steps = [2000.0, 3500.0, 4000.0, 4000.0, 4000.0]
+    per_run = pd.DataFrame(
+        [
+            {**group, "seed": i, "reached": s < 4000, "steps": s, "budget": 4000.0}
+            for i, s in enumerate(steps)
+        ]
+    )
+    summary = pd.DataFrame(
+        [
+            {**group, "n": 5, "n_reached": 2, "median": np.nan, "q25": np.nan, "q75": np.nan}
+            | {"median_censored": True, "budget": 4000.0},
+            {**group, "condition": "pretrained-4", "n": 5, "n_reached": 5, "median": 1000.0}
+            | {"q25": 500.0, "q75": 1500.0, "median_censored": False, "budget": 4000.0},
+        ]
+    )
+    fig = figures.sample_complexity_bars(per_run, summary, A, 0.9)
+    renderer = fig.canvas.get_renderer()
+    (ax,) = fig.axes
+    (note,) = [t for t in ax.texts if t.get_text().startswith("not reached")]
+    box = note.get_window_extent(renderer)
+    dots = np.concatenate(
+        [
+            c.get_offset_transform().transform(c.get_offsets())
+            for c in ax.collections
+            if isinstance(c, PathCollection)
+        ]
+    )  # [n_dots, 2] in pixels
+    assert len(dots) == 5  # the censored group's runs
+    inside = (dots[:, 0] > box.x0 - 3) & (dots[:, 0] < box.x1 + 3)
+    inside &= (dots[:, 1] > box.y0 - 3) & (dots[:, 1] < box.y1 + 3)
+    assert not inside.any(), dots[inside]
+    plt.close(fig)
