@@ -65,6 +65,14 @@ sizes:
            set: {sac.init_alpha: 0.03}}
     grid: {backbone: [transformer]}
     stages: {scratch: {args: {total_steps: 40000}}}
+  # The transformer at its default preset with morph2's learning rates brought back to plain
+  # SAC's 3e-4 (actor and critic; gamma stays 0.98): is its collapse (and its critic-loss spikes
+  # under a low temperature, size morph-transformer-alpha003) a step-size effect?
+  morph-transformer-lr3e-4:
+    args: {recipe: morph2, eval_every: 2500, eval_episodes: 100,
+           set: {sac.actor_lr: 0.0003, sac.critic_lr: 0.0003}}
+    grid: {backbone: [transformer]}
+    stages: {scratch: {args: {total_steps: 40000}}}
   smoke:
     args:
       preset: tiny
