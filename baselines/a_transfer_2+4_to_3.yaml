@@ -94,7 +94,7 @@ sizes:
   # the transformer resized as in baselines/f_learning_env4.yaml's morph-matched-* (each network
   # within 20 % of the gru's, tests/sweep/test_sweep_spec.py checks it), 3 seeds. Zero-shot first:
   # --where condition=train-2+4; the fine-tunes from them with --where condition=pretrained-2+4.
-  # About 40-50 min per pretraining on one core of a 2-core CPU.
+  # About 90 min per gnn pretraining on one core of a 2-core CPU, beside one other training.
   cpu-morph-matched-gnn:
     args:
       preset: default
