@@ -208,9 +208,10 @@ def seed_groups(runs: pd.DataFrame) -> pd.DataFrame:
 
 
 def not_run(comparison: pd.DataFrame) -> tuple[pd.DataFrame, str]:
-    """The rows of :func:`paper_comparison` that have ours, and one line naming what was not run.
+    """The rows of :func:`paper_comparison` that have ours, and a line naming the rest.
 
-    A paper number with no matching run (``n`` 0) is left out of the table; the line lists the
+    A paper number that no run of the report's selection matches (``n`` 0) is left out of the
+    table: the report may select one size or one backbone on purpose. The line lists the
     experiments none of whose numbers ran (``c_sample_complexity (all 3 numbers)``), then the
     (experiment, stage, condition) cells of the others (``... / train-4 (2 numbers)``). Empty
     when every number has ours.
@@ -225,7 +226,8 @@ def not_run(comparison: pd.DataFrame) -> tuple[pd.DataFrame, str]:
         for (stage, condition), c in g.groupby(["stage", "condition"], sort=True):
             count = f"{len(c)} number{'s' if len(c) > 1 else ''}"
             parts.append(f"{exp} / {stage} / {condition} ({count})")
-    line = "Not run (the paper's numbers without a matching run): " + "; ".join(parts) + "."
+    head = "Not in this report's runs (the paper's numbers that no selected run matches): "
+    line = head + "; ".join(parts) + "."
     return comparison[ran].reset_index(drop=True), line if parts else ""
 
 

@@ -139,7 +139,7 @@ def test_report_writes_figures_tables_and_provenance(runs_root: Path, tmp_path: 
     assert "c_sample_complexity" not in set(comparison["experiment"])  # not run: left out
     assert len(comparison[comparison["experiment"] == "d_domain_randomisation"]) == 2 * 3 * 3
     not_run = (
-        "Not run (the paper's numbers without a matching run): "
+        "Not in this report's runs (the paper's numbers that no selected run matches): "
         "a_transfer_2+4_to_3 / pretrain / train-4 (1 number); b_transfer_3_to_4 (all 2 numbers); "
         "c_sample_complexity (all 3 numbers); d_domain_randomisation / train / dr (6 numbers); "
     )  # ...; the dr agent ran on 3 of the 9 environments
