@@ -52,6 +52,19 @@ sizes:
     stages:
       pretrain: {args: {total_steps: 60000}}
       finetune: {args: {total_steps: 40000, eval_every: 5000}}
+  # The reproduction rows, CPU-sized as a_transfer_2+4_to_3.yaml's cpu size: plain SAC (the
+  # paper's recipe) at the gru's default preset (the paper's 4 x 1024 networks need a GPU),
+  # 5 seeds, 150k arm-steps on the 3-link arm and 60k of fine-tuning or from-scratch training on
+  # the 4-link arm, evaluated every 5k steps there for the curves. About 75 + 2 x 30 min per seed
+  # on one core of a 2-core CPU; one seed at a time: --where seed=0.
+  cpu:
+    args:
+      preset: default
+    grid:
+      seed: [0, 1, 2, 3, 4]
+    stages:
+      pretrain: {args: {total_steps: 150000}}
+      finetune: {args: {total_steps: 60000, eval_every: 5000}}
   smoke:
     args:
       preset: tiny

@@ -468,3 +468,23 @@ def test_the_cpu_morph_sizes_are_one_protocol_and_share_run_ids() -> None:
     e = load_sweep(BASELINES / "e_backbones.yaml", size="cpu-morph")
     assert {r.args["backbone"] for r in e.runs} == {"gru", "mlp", "gnn", "transformer"}
     assert ids <= {r.run_id for r in e.runs}
+
+
+def test_the_cpu_sizes_are_the_papers_recipe_at_one_protocol() -> None:
+    """The reproduction rows of 2+4 -> 3 and 3 -> 4 at CPU size: plain SAC (the paper's recipe),
+    the gru's default preset, 150k arm-steps of pretraining and 60k of fine-tuning, 5 seeds."""
+    for name in ("a_transfer_2+4_to_3", "b_transfer_3_to_4"):
+        runs = load_sweep(BASELINES / f"{name}.yaml", size="cpu").runs
+        assert {r.args["recipe"] for r in runs} == {"sac"}, name
+        assert {r.args["preset"] for r in runs} == {"default"}, name
+        assert {r.args["backbone"] for r in runs} == {"gru"}, name
+        assert {r.args["seed"] for r in runs} == {str(s) for s in range(5)}, name
+        assert {r.args["final_eval_episodes"] for r in runs} == {"200"}, name
+        steps = {r.stage: int(r.args["total_steps"]) for r in runs}
+        assert steps == {"pretrain": 150_000, "finetune": 60_000}, name
+    b = load_sweep(BASELINES / "b_transfer_3_to_4.yaml", size="cpu").runs
+    assert {(r.tags["condition"], r.args["envs"]) for r in b} == {
+        ("train-3", "env4"),
+        ("scratch", "env1"),
+        ("pretrained-3", "env1"),
+    }
