@@ -480,8 +480,8 @@ def test_the_cpu_sizes_are_the_papers_recipe_at_one_protocol() -> None:
         assert {r.args["backbone"] for r in runs} == {"gru"}, name
         assert {r.args["seed"] for r in runs} == {str(s) for s in range(5)}, name
         assert {r.args["final_eval_episodes"] for r in runs} == {"200"}, name
-        steps = {r.stage: int(r.args["total_steps"]) for r in runs}
-        assert steps == {"pretrain": 150_000, "finetune": 60_000}, name
+        steps = {(r.stage, int(r.args["total_steps"])) for r in runs}
+        assert steps == {("pretrain", 150_000), ("finetune", 60_000)}, name
     b = load_sweep(BASELINES / "b_transfer_3_to_4.yaml", size="cpu").runs
     assert {(r.tags["condition"], r.args["envs"]) for r in b} == {
         ("train-3", "env4"),
