@@ -15,9 +15,11 @@ Running (:func:`run_sweep`): a due run becomes ready as soon as its dependency i
 fine-tune can start while other pretraining runs are still going); a run whose dependency failed,
 or was itself skipped, becomes ``skipped-dependency-failed``. When the executor has a free slot,
 the ready run that comes first in :func:`priority` starts: replicate-major (the lowest seed first),
-then the later stage, then an interrupted run before a fresh one, then sweep order. A sweep cut
-short therefore leaves whole seeds (pretraining, its fine-tunes and their scratch baseline) rather
-than every pretraining and no fine-tune. Every change is written to the
+then a run that other runs start from (the most of them first), then the later stage, then a run
+that starts from another before one that does not, then an interrupted run before a fresh one,
+then sweep order. So one slot runs a seed as pretraining, its fine-tune, its scratch baseline: a
+sweep cut short leaves whole seeds rather than every pretraining and no fine-tune, and within the
+seed it was cut in, the pretraining (the zero-shot result) and its fine-tune before the baseline. Every change is written to the
 index at once, so a killed sweep leaves an index that is true up to the kill.
 """
 
@@ -139,26 +141,41 @@ NOT_SELECTED: str = "not selected"
 """The note of a run left out by a selection (``--where``) that has yet to run."""
 
 
-def priority(planned: Sequence[PlannedRun]) -> dict[str, tuple[int, int, int, int]]:
+def priority(planned: Sequence[PlannedRun]) -> dict[str, tuple[int, ...]]:
     """Each run's start order among ready runs (smaller starts first); see the module docstring.
 
     Seeds and stages are ranked by their first appearance in sweep order, so a seed that is not an
-    integer and a composite sweep of several experiments rank the same way as a plain grid.
+    integer and a composite sweep of several experiments rank the same way as a plain grid. A
+    run's dependents are every run that starts from it, directly or through another run.
     """
     seeds: dict[str, int] = {}
     stages: dict[tuple[str, str], int] = {}
     for p in planned:
         seeds.setdefault(p.spec.tags.get("seed", ""), len(seeds))
         stages.setdefault((p.spec.experiment, p.spec.stage), len(stages))
+    specs = {p.spec.run_id: p.spec for p in planned}
+    dependents = dict.fromkeys(specs, 0)
+    for spec in specs.values():
+        dep = _parent(spec)
+        while dep in specs:  # init_from names an earlier stage, so each chain ends
+            dependents[dep] += 1
+            dep = _parent(specs[dep])
     return {
         p.spec.run_id: (
             seeds[p.spec.tags.get("seed", "")],
+            -dependents[p.spec.run_id],
             -stages[(p.spec.experiment, p.spec.stage)],
+            0 if _parent(p.spec) is not None else 1,
             0 if p.resume else 1,
             i,
         )
         for i, p in enumerate(planned)
     }
+
+
+def _parent(spec: RunSpec) -> str | None:
+    """The run id ``spec`` starts from, if it starts from a run of the sweep."""
+    return spec.init_from if spec.init_kind == "run" else None
 
 
 def _job(spec: RunSpec, root: Path, resume: bool, cwd: str) -> Job:

@@ -1,4 +1,4 @@
-"""Which ready run starts next: replicate-major, later stage first, interrupted before fresh."""
+"""Which ready run starts next: replicate-major, runs others start from first, then later stages."""
 
 from __future__ import annotations
 
@@ -49,15 +49,15 @@ def test_one_slot_runs_whole_seeds_in_turn(tmp_path: Path) -> None:
     records = run_sweep(sweep, tmp_path / "runs", executor, progress=False)
     assert {r.status for r in records} == {"done"}
     assert executor.most_at_once == 1
-    # Seed 0 whole before seed 1; within a seed the later stage goes first once it is ready, so
-    # the scratch baseline runs before the pretraining and the fine-tune right after it.
+    # Seed 0 whole before seed 1; within a seed the pretraining goes first (a fine-tune waits for
+    # it), its fine-tune right after it, the scratch baseline (which no run waits for) last.
     assert [short(r) for r in executor.started] == [
-        "finetune/gru-scratch-s0",
         "pretrain/gru-scratch-s0",
         "finetune/gru-pretrained-s0",
-        "finetune/gru-scratch-s1",
+        "finetune/gru-scratch-s0",
         "pretrain/gru-scratch-s1",
         "finetune/gru-pretrained-s1",
+        "finetune/gru-scratch-s1",
     ]
 
 
@@ -95,3 +95,33 @@ def test_a_zoo_entry_is_a_valid_init_from(tmp_path: Path) -> None:
     records = run_sweep(sweep, tmp_path / "runs", executor, progress=False)
     assert [r.status for r in records] == ["done"]  # started, not refused as a missing file
     assert "zoo:gru-env4" in executor.in_flight_args
+
+
+def test_the_pretraining_more_runs_wait_for_starts_first(tmp_path: Path) -> None:
+    yaml_path = tmp_path / "c.yaml"
+    yaml_path.write_text(
+        "experiment: c\nprogram: fake_train\nargs: {backbone: gru, total_steps: 300}\n"
+        "grid: {seed: [0]}\nstages:\n"
+        "  - name: pretrain\n    variants:\n"
+        "      - {name: train-2, args: {envs: ['1-1']}}\n"
+        "      - {name: train-3, args: {envs: [env4]}}\n"
+        "  - name: finetune\n    args: {envs: [env1]}\n    variants:\n"
+        "      - {name: scratch}\n"
+        "      - {name: from-3, init_from: {stage: pretrain, match: [seed], where: {condition: train-3}}}\n"
+        "  - name: polish\n    args: {envs: [env1]}\n    variants:\n"
+        "      - {name: from-2, init_from: {stage: pretrain, match: [seed], where: {condition: train-2}}}\n"
+        "      - {name: from-3-again, init_from: {stage: finetune, match: [seed], where: {condition: from-3}}}\n"
+    )
+    executor = OneSlot()
+    run_sweep(load_sweep(yaml_path), tmp_path / "runs", executor, progress=False)
+    # train-3 has two runs below it (from-3 and, through it, from-3-again), train-2 and from-3
+    # one each; then the later stage in sweep order; the scratch run, which nothing waits for and
+    # which starts from nothing, goes last.
+    assert [short(r) for r in executor.started] == [
+        "pretrain/gru-train-3-s0",
+        "finetune/gru-from-3-s0",
+        "pretrain/gru-train-2-s0",
+        "polish/gru-from-2-s0",
+        "polish/gru-from-3-again-s0",
+        "finetune/gru-scratch-s0",
+    ]
