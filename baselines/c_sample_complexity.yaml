@@ -75,6 +75,21 @@ sizes:
       pretrain: {args: {total_steps: 60000}}
       finetune-4link: {args: {total_steps: 40000, eval_every: 2500}}
       finetune-3link: {args: {total_steps: 40000, eval_every: 2500}}
+  # The reproduction rows, CPU-sized as the cpu sizes of a_transfer_2+4_to_3.yaml and
+  # b_transfer_3_to_4.yaml: plain SAC (the paper's recipe) at the gru's default preset (the
+  # paper's 4 x 1024 networks need a GPU), 5 seeds, 150k arm-steps of pretraining per arm and 60k
+  # on each target, evaluated every 5k steps there. About 3 x 75 + 4 x 30 min per seed on one core
+  # of a 2-core CPU; one seed at a time (--where seed=0), which the scheduler runs as each
+  # pretraining followed by the fine-tunes that start from it, the scratch baselines last.
+  cpu:
+    args:
+      preset: default
+    grid:
+      seed: [0, 1, 2, 3, 4]
+    stages:
+      pretrain: {args: {total_steps: 150000}}
+      finetune-4link: {args: {total_steps: 60000, eval_every: 5000}}
+      finetune-3link: {args: {total_steps: 60000, eval_every: 5000}}
   smoke:
     args:
       preset: tiny

@@ -38,6 +38,18 @@ stages:
         args: {envs: ["choice:env1/env2/env3/env4/env5"], set: {sac.token_units: reach}}
 sizes:
   full: {}
+  # The reproduction rows, CPU-sized as the other experiments' cpu sizes: plain SAC (the paper's
+  # recipe) at the gru's default preset, 5 seeds, a budget of 150k arm-steps per agent (the
+  # single-environment agents stop earlier once they plateau, see above), evaluated on all nine
+  # environments. The paper's table is the five single-environment agents and dr: select them,
+  # e.g. --where condition=dr --where seed=0 (dr-reach is beyond the paper). Up to about 80 min
+  # per run on one core of a 2-core CPU.
+  cpu:
+    args:
+      preset: default
+      total_steps: 150000
+    grid:
+      seed: [0, 1, 2, 3, 4]
   # The morph rows, CPU-sized, one core per run, resumable across sessions: the default recipe
   # (morph2, morph/recipes.py) at each backbone's default preset, 100k arm-steps per agent (the
   # default job's 2+4-link agent passes the paper's figures by 70-80k), evaluations every 10k

@@ -471,9 +471,20 @@ def test_the_cpu_morph_sizes_are_one_protocol_and_share_run_ids() -> None:
 
 
 def test_the_cpu_sizes_are_the_papers_recipe_at_one_protocol() -> None:
-    """The reproduction rows of 2+4 -> 3 and 3 -> 4 at CPU size: plain SAC (the paper's recipe),
-    the gru's default preset, 150k arm-steps of pretraining and 60k of fine-tuning, 5 seeds."""
-    for name in ("a_transfer_2+4_to_3", "b_transfer_3_to_4"):
+    """The reproduction rows of every paper experiment at CPU size: plain SAC (the paper's
+    recipe), the gru's default preset, 150k arm-steps of (pre)training and 60k on a fine-tune's
+    target, 5 seeds, the paper's 200 test episodes."""
+    stages = {
+        "a_transfer_2+4_to_3": {("pretrain", 150_000), ("finetune", 60_000)},
+        "b_transfer_3_to_4": {("pretrain", 150_000), ("finetune", 60_000)},
+        "c_sample_complexity": {
+            ("pretrain", 150_000),
+            ("finetune-4link", 60_000),
+            ("finetune-3link", 60_000),
+        },
+        "d_domain_randomisation": {("train", 150_000)},
+    }
+    for name, expected in stages.items():
         runs = load_sweep(BASELINES / f"{name}.yaml", size="cpu").runs
         assert {r.args["recipe"] for r in runs} == {"sac"}, name
         assert {r.args["preset"] for r in runs} == {"default"}, name
@@ -481,7 +492,11 @@ def test_the_cpu_sizes_are_the_papers_recipe_at_one_protocol() -> None:
         assert {r.args["seed"] for r in runs} == {str(s) for s in range(5)}, name
         assert {r.args["final_eval_episodes"] for r in runs} == {"200"}, name
         steps = {(r.stage, int(r.args["total_steps"])) for r in runs}
-        assert steps == {("pretrain", 150_000), ("finetune", 60_000)}, name
+        assert steps == expected, name
+    c = load_sweep(BASELINES / "c_sample_complexity.yaml", size="cpu").runs
+    assert {int(r.args["eval_every"]) for r in c if r.stage != "pretrain"} == {5000}
+    d = load_sweep(BASELINES / "d_domain_randomisation.yaml", size="cpu").runs
+    assert {r.args["eval_envs"] for r in d} == {",".join(f"env{i}" for i in range(1, 10))}
     b = load_sweep(BASELINES / "b_transfer_3_to_4.yaml", size="cpu").runs
     assert {(r.tags["condition"], r.args["envs"]) for r in b} == {
         ("train-3", "env4"),
