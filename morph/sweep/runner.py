@@ -19,8 +19,9 @@ then a run that other runs start from (the most of them first), then the later s
 that starts from another before one that does not, then an interrupted run before a fresh one,
 then sweep order. So one slot runs a seed as pretraining, its fine-tune, its scratch baseline: a
 sweep cut short leaves whole seeds rather than every pretraining and no fine-tune, and within the
-seed it was cut in, the pretraining (the zero-shot result) and its fine-tune before the baseline. Every change is written to the
-index at once, so a killed sweep leaves an index that is true up to the kill.
+seed it was cut in, the pretraining (the zero-shot result) and its fine-tune before the baseline.
+Every change is written to the index at once, so a killed sweep leaves an index that is true up
+to the kill.
 """
 
 from __future__ import annotations
@@ -146,7 +147,7 @@ def priority(planned: Sequence[PlannedRun]) -> dict[str, tuple[int, ...]]:
 
     Seeds and stages are ranked by their first appearance in sweep order, so a seed that is not an
     integer and a composite sweep of several experiments rank the same way as a plain grid. A
-    run's dependents are every run that starts from it, directly or through another run.
+    run's dependents are the due runs that start from it, directly or through another run.
     """
     seeds: dict[str, int] = {}
     stages: dict[tuple[str, str], int] = {}
@@ -155,8 +156,10 @@ def priority(planned: Sequence[PlannedRun]) -> dict[str, tuple[int, ...]]:
         stages.setdefault((p.spec.experiment, p.spec.stage), len(stages))
     specs = {p.spec.run_id: p.spec for p in planned}
     dependents = dict.fromkeys(specs, 0)
-    for spec in specs.values():
-        dep = _parent(spec)
+    for p in planned:
+        if not p.due:
+            continue
+        dep = _parent(p.spec)
         while dep in specs:  # init_from names an earlier stage, so each chain ends
             dependents[dep] += 1
             dep = _parent(specs[dep])

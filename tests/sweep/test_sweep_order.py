@@ -125,3 +125,27 @@ def test_the_pretraining_more_runs_wait_for_starts_first(tmp_path: Path) -> None
         "polish/gru-from-3-again-s0",
         "finetune/gru-scratch-s0",
     ]
+
+
+def test_a_dependent_left_out_of_the_selection_does_not_count(tmp_path: Path) -> None:
+    yaml_path = tmp_path / "s.yaml"
+    yaml_path.write_text(
+        "experiment: s\nprogram: fake_train\nargs: {backbone: gru, total_steps: 300}\n"
+        "grid: {seed: [0]}\nstages:\n"
+        "  - name: pretrain\n    variants:\n"
+        "      - {name: train-2, args: {envs: ['1-1']}}\n"
+        "      - {name: train-3, args: {envs: [env4]}}\n"
+        "  - name: finetune\n    args: {envs: [env1]}\n    variants:\n"
+        "      - {name: from-2, init_from: {stage: pretrain, match: [seed], where: {condition: train-2}}}\n"
+        "      - {name: from-3, init_from: {stage: pretrain, match: [seed], where: {condition: train-3}}}\n"
+    )
+    sweep = load_sweep(yaml_path)
+    only = {s.run_id for s in sweep.runs if "from-2" not in s.name}
+    executor = OneSlot()
+    run_sweep(sweep, tmp_path / "runs", executor, progress=False, only=only)
+    # train-2's fine-tune is not selected, so train-3, which a selected run waits for, goes first.
+    assert [short(r) for r in executor.started] == [
+        "pretrain/gru-train-3-s0",
+        "finetune/gru-from-3-s0",
+        "pretrain/gru-train-2-s0",
+    ]
