@@ -157,6 +157,7 @@ def test_agent_and_buffer_resume_through_a_checkpoint_file(tmp_path):
         "rng": capture_rng_state(rng),
     }
     save_checkpoint(path, payload)
+    saved_action = agent.act(obs.tokens, obs.mask, obs.globals, deterministic=True)
     data = load_checkpoint(path, expected_backbone="mlp")
     agent2 = SACAgent("mlp", SPEC, "tiny", config, seed=123)
     agent2.load_state_dict(data["agent"])
@@ -170,11 +171,12 @@ def test_agent_and_buffer_resume_through_a_checkpoint_file(tmp_path):
         a1 = agent.act(obs.tokens, obs.mask, obs.globals, deterministic=deterministic)
         a2 = agent2.act(obs.tokens, obs.mask, obs.globals, deterministic=deterministic)
         assert torch.equal(a1, a2)
+    # The agent rebuilt from the file alone acts as the agent did when it was saved (the two
+    # updates above have since moved `agent` itself).
     rebuilt = SACAgent.from_state_dict(load_checkpoint(path)["agent"])
-    assert torch.equal(
-        rebuilt.act(obs.tokens, obs.mask, obs.globals, deterministic=True),
-        SACAgent.from_state_dict(data["agent"]).act(obs.tokens, obs.mask, obs.globals, True),
-    )
+    rebuilt_action = rebuilt.act(obs.tokens, obs.mask, obs.globals, deterministic=True)
+    assert torch.equal(rebuilt_action, saved_action)
+    assert not torch.equal(rebuilt_action, agent.act(obs.tokens, obs.mask, obs.globals, True))
 
 
 def test_pickle_error_class_is_what_torch_raises_for_unsafe_globals(tmp_path):

@@ -232,15 +232,29 @@ def test_close_disconnects_and_is_idempotent() -> None:
 
 
 def test_envs_have_independent_clients() -> None:
+    def trajectory(env: PlanarReacherEnv, steps: int) -> list[np.ndarray]:
+        env.reset(seed=0)
+        return [env.step(np.full(4, -0.1))[0] for _ in range(steps)]
+
+    reference = PlanarReacherEnv("env1")
+    try:
+        expected = trajectory(reference, 3)
+    finally:
+        reference.close()
     a, b = PlanarReacherEnv("env1"), PlanarReacherEnv("env1")
     try:
         assert a.client_id != b.client_id
-        a.reset(seed=0)
         b.reset(seed=0)
-        for _ in range(5):
-            oa, *_ = a.step(np.full(4, 0.1))
-        ob, *_ = b.step(np.full(4, -0.1))
-        assert not np.allclose(oa, ob)
+        a.reset(seed=7)
+        # Interleave: a steps its own arm between b's steps; b must follow the untouched
+        # reference exactly, so a's simulation never reaches b's.
+        got = [b.step(np.full(4, -0.1))[0]]
+        for _ in range(2):
+            for _ in range(5):
+                a.step(np.full(4, 0.1))
+            got.append(b.step(np.full(4, -0.1))[0])
+        for want, have in zip(expected, got, strict=True):
+            np.testing.assert_array_equal(have, want)
     finally:
         a.close()
         b.close()

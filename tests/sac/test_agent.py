@@ -134,7 +134,8 @@ def test_actor_loss_gives_exactly_zero_gradient_to_padded_outputs(backbone_case)
         assert torch.any(grad[batch.mask] != 0.0), name
     for p in agent.actor.parameters():
         assert p.grad is None or torch.isfinite(p.grad).all()
-    # The actor loss leaves no gradient in the critics (backward(inputs=actor params) in update).
+    # update() keeps the actor's gradient out of the critics (backward(inputs=actor params)):
+    # tests/sac/test_update.py::test_update_is_bitwise_the_sequence_of_its_losses_and_steps.
 
 
 def test_critic_loss_gives_exactly_zero_gradient_to_padded_actions(backbone_case):

@@ -33,10 +33,12 @@ def test_per_sample_target_counts_real_joints():
 
 def test_loss_is_the_per_sample_formula():
     alpha = _auto(per_group=True)
+    per_group = torch.tensor([math.log(0.5), math.log(0.2), math.log(0.05)])  # [G]
+    alpha.set_log_alpha(per_group)
     log_prob = torch.tensor([1.0, -3.0, 0.5])
     n_real = torch.tensor([2, 4, 3])
-    group = torch.tensor([0, 2, 2])
-    log_a = math.log(0.5)
+    group = torch.tensor([0, 2, 1])
+    log_a = per_group[group]  # each sample's own group's temperature
     expected = -(log_a * (torch.tensor([1.0, -3.0, 0.5]) - torch.tensor([2.0, 4.0, 3.0]))).mean()
     torch.testing.assert_close(alpha.loss(log_prob, n_real, group), expected)
 

@@ -17,6 +17,7 @@ from morph.evaluate import load_agent
 from morph.morphology import parse_spec
 from morph.run_dir import CONFIG_FILE
 from morph.sac import SACAgent, SACConfig
+from morph.sac import units as units_module
 from morph.sac.units import TOKEN_UNITS, apply_token_units, arm_reach, to_reach_units
 
 from .helpers import SPEC, LinkMLPBackbone, make_batch
@@ -121,15 +122,27 @@ def test_compiled_update_keeps_the_units(monkeypatch: pytest.MonkeyPatch) -> Non
     assert losses["reach", False] != pytest.approx(losses["metres", False], rel=1e-3)
 
 
-def test_the_hook_takes_keywords_converts_once_and_leaves_bad_input_to_the_backbone() -> None:
+def test_the_hook_takes_keywords_converts_once_and_leaves_bad_input_to_the_backbone(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     agent = SACAgent(LinkMLPBackbone, SPEC, "tiny", SACConfig(token_units="reach"), seed=0)
     batch = make_batch([3, 2, 4, 1], seed=1)
     obs = (batch.tokens, batch.mask, batch.globals)
     expected, _ = agent.actor(*obs)  # [B, N]
     by_name, _ = agent.actor(tokens=batch.tokens, mask=batch.mask, globals_=batch.globals)
     torch.testing.assert_close(by_name, expected)
+    # A second division by the reach would change almost nothing (the reach is then 1), so count
+    # the conversions instead of comparing outputs.
+    calls = []
+
+    def counting(tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        calls.append(tokens.shape)
+        return to_reach_units(tokens, mask)
+
+    monkeypatch.setattr(units_module, "to_reach_units", counting)
     apply_token_units(agent.actor, "reach")  # a second time: still one conversion
     torch.testing.assert_close(agent.actor(*obs)[0], expected)
+    assert calls == [batch.tokens.shape]
     gru = SACAgent("gru", SPEC, "tiny", SACConfig(token_units="reach"), seed=0)
     with pytest.raises(ValueError, match="tokens"):
         gru.actor(batch.tokens[0], batch.mask, batch.globals)  # [N, F]: the backbone's error

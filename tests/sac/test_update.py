@@ -78,6 +78,9 @@ def test_update_is_bitwise_the_sequence_of_its_losses_and_steps(backbone_case, a
         _reference_update(slow, batch)
     for a, b in zip(_state_tensors(fast), _state_tensors(slow), strict=True):
         assert torch.equal(a, b)
+    # The actor's backward stops at the actor: the critics keep the critic loss's gradients.
+    for a, b in zip(fast.critics.parameters(), slow.critics.parameters(), strict=True):
+        assert a.grad is not None and b.grad is not None and torch.equal(a.grad, b.grad)
 
 
 # ---------------------------------------------------------------- approximate options

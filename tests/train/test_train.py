@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import signal
 import subprocess
@@ -79,6 +80,11 @@ def test_zero_shot_on_longer_arm_for_sequence_backbones(tmp_path: Path) -> None:
     out = tmp_path / "zs.csv"
     assert evaluate.main([str(run), "--envs", "env1,1-1-1-1-1-1-1-1", "--episodes", "2",
                           "--out", str(out)]) == 0  # fmt: skip
+    rows = list(csv.DictReader(out.open()))
+    assert [r["morphology"] for r in rows] == ["env1", "1.0-1.0-1.0-1.0-1.0-1.0-1.0-1.0"]
+    for row in rows:
+        assert int(row["episodes"]) == 2 and math.isfinite(float(row["mean_return"]))
+        assert 0.0 <= float(row["success_rate"]) <= 1.0
 
 
 def test_mlp_rejects_more_links_than_built_for(tmp_path: Path, capsys) -> None:

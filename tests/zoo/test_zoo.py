@@ -37,15 +37,17 @@ def test_the_committed_entries_are_listed_with_their_evaluation_and_command() ->
 
 def test_a_zoo_policy_acts_on_padded_and_flat_observations() -> None:
     policy = load_policy("zoo:gru-env4")
-    env = MultiMorphologyVectorEnv(["env4"], num_envs=2, n_max=3)
+    env = MultiMorphologyVectorEnv(["env4"], num_envs=2, n_max=5)  # 3 links in 5 slots
     try:
         obs = env.reset(seed=0)
     finally:
         env.close()
-    actions = policy(obs)  # [K, N]
-    assert actions.shape == (2, 3) and np.all(np.abs(actions) <= 1.0)
-    flat = np.concatenate([obs.tokens[0].reshape(-1), obs.globals[0]])
-    np.testing.assert_allclose(policy(flat), actions[0], rtol=1e-5, atol=1e-6)
+    assert obs.mask[:, 3:].sum() == 0  # the last two slots are padding
+    actions = policy(obs)  # [K, N_max]
+    assert actions.shape == (2, 5) and np.all(np.abs(actions) <= 1.0)
+    np.testing.assert_array_equal(actions[:, 3:], 0.0)
+    flat = np.concatenate([obs.tokens[0, :3].reshape(-1), obs.globals[0]])  # (4 * 3 + 1,)
+    np.testing.assert_allclose(policy(flat), actions[0, :3], rtol=1e-5, atol=1e-6)
 
 
 def test_a_fine_tune_starts_from_a_zoo_agent(tmp_path: Path) -> None:
