@@ -566,7 +566,8 @@ def load_runs(
     """
     root = Path(root)
     if not root.is_dir():
-        raise FileNotFoundError(f"runs directory {root} does not exist")
+        what = "is a file, not a directory" if root.exists() else "does not exist"
+        raise FileNotFoundError(f"runs directory {root} {what}")
     accepted = {
         k: {str(v)} if isinstance(v, str) else {str(x) for x in v} for k, v in (where or {}).items()
     }

@@ -175,10 +175,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.out.exists() and not args.out.is_dir():
             raise ValueError(f"--out {args.out} is a file; expected a directory")
         if args.paper is not None:
-            tables.load_paper_results(
-                args.paper
-            )  # a bad file is an error now, not a traceback later
+            try:  # a bad file is an error now, not a traceback later
+                tables.load_paper_results(args.paper)
+            except OSError as err:
+                raise ValueError(f"--paper {args.paper}: {err.strerror or err}") from None
         table = load_runs(args.runs_dir, include_unfinished=args.include_unfinished, where=where)
+        if not len(table.runs):
+            raise ValueError(_no_runs(args.runs_dir, args.where, args.include_unfinished))
         aliases = _kv(args.same_task, "--same-task")
         if any(not isinstance(v, str) for v in aliases.values()):
             raise ValueError("--same-task: each condition NEW may be given once")
@@ -208,6 +211,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     print(f"report: {args.out / 'report.md'} ({len(table.runs)} runs)")
     return 0
+
+
+def _no_runs(root: Path, where: Sequence[str], include_unfinished: bool) -> str:
+    """Why a report would be empty, and what to check."""
+    runs = "run" if include_unfinished else "finished run (done.json)"
+    if where:
+        given = " ".join(f"--where {w}" for w in where)
+        return (
+            f"no {runs} under {root} matches {given}: check each key and value against the runs' "
+            'tags (config.json\'s "tags": experiment, condition, size, seed, ...)'
+        )
+    hint = "" if include_unfinished else " (--include-unfinished also reads runs still going)"
+    return f"no {runs} under {root}{hint}"
 
 
 def build_report(

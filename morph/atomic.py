@@ -93,3 +93,27 @@ def _fsync_dir(directory: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+def check_output_file(path: Path, flag: str) -> None:
+    """Refuse, before any work is done, an output file that cannot be written: ``path`` is a
+    directory, or lies under a file (a ValueError naming ``flag``)."""
+    if path.is_dir():
+        raise ValueError(f"{flag} {path} is a directory; give a file path")
+    _check_parents(path, flag)
+
+
+def check_output_dir(path: Path, flag: str) -> None:
+    """Refuse an output directory that cannot be made: ``path`` is a file, or lies under one."""
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{flag} {path} is a file; expected a directory")
+    _check_parents(path, flag)
+
+
+def _check_parents(path: Path, flag: str) -> None:
+    """The nearest existing ancestor of ``path`` must be a directory."""
+    for parent in path.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"{flag} {path}: {parent} is a file, not a directory")
+            return

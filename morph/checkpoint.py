@@ -110,7 +110,17 @@ def load_checkpoint(
             f"checkpoint {path} is truncated or corrupt (not a torch.save file morph can read): "
             f"{_detail(err)}"
         ) from None
-    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError, KeyError) as err:
+    except (
+        RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError, KeyError, IndexError
+    ) as err:  # fmt: skip
+        if not zipfile.is_zipfile(path):
+            # torch.save writes zip archives; other bytes go to torch.load's legacy reader (still
+            # weights_only, so a hostile legacy file is named above), whose errors on arbitrary
+            # bytes are bare KeyErrors and IndexErrors that say nothing
+            raise ValueError(
+                f"checkpoint {path} is truncated or corrupt, or not a checkpoint at all: it is "
+                "not the zip archive torch.save writes"
+            ) from None
         raise ValueError(
             f"checkpoint {path} is truncated or corrupt (could not be read by torch.load): "
             f"{_first_line(err)}"

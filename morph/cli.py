@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import typing
+from collections.abc import Sequence
 from typing import Any
 
 
@@ -73,3 +74,17 @@ def config_values(args: argparse.Namespace, cls: type) -> dict[str, Any]:
         parse = f.metadata.get("parse")
         out[f.name] = parse(value) if parse is not None and isinstance(value, str) else value
     return out
+
+
+def given_dests(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[str]:
+    """The ``dest`` of every option ``argv`` gives, whether or not its value equals the default.
+
+    Parses ``argv`` once more into a namespace that holds ``None`` for every destination:
+    argparse only fills in defaults for destinations the namespace lacks, so whatever is not
+    ``None`` afterwards was on the command line (none of these flags can set ``None`` itself).
+    """
+    namespace = argparse.Namespace(
+        **{a.dest: None for a in parser._actions if a.dest != argparse.SUPPRESS}
+    )
+    parser.parse_args(list(argv), namespace)
+    return {dest for dest, value in vars(namespace).items() if value is not None}

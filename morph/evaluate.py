@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from morph.atomic import check_output_file
 from morph.cli import HelpFormatter
 from morph.config import split_specs
 from morph.layout import VecObs
@@ -187,8 +188,9 @@ def main(argv: list[str] | None = None) -> int:
         out = (
             args.out if args.out is not None else default_out(args.source, [m.label for m in arms])
         )
-        if out.is_dir():
-            raise ValueError(f"--out {out} is a directory; give a CSV file path")
+        check_output_file(out, "--out")
+        if args.markdown is not None:
+            check_output_file(args.markdown, "--markdown")
         results = evaluate_policy(
             policy, arms, args.episodes, n_max, num_envs=args.num_envs, seed0=args.seed0
         )

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from morph.atomic import check_output_file
 from morph.cli import HelpFormatter
 from morph.layout import GLOBAL_DIM, TOKEN_DIM, VecObs, pad_flat_obs
 from morph.morphology import THETA_MAX
@@ -212,8 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m morph.export``."""
     args = build_parser().parse_args(argv)
     try:
+        check_output_file(Path(args.out), "--out")
         out = export_policy(args.source, args.out, with_critics=args.with_critics)
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, OSError) as err:
         print(f"morph.export: error: {err}", file=sys.stderr)
         return 2
     print(f"morph.export: wrote {out} ({out.stat().st_size:,} bytes)")

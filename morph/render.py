@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from morph.atomic import check_output_file
 from morph.cli import HelpFormatter
 from morph.config import split_specs
 from morph.envs.reacher import RENDER_SIZE
@@ -136,6 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         arms = [parse_spec(spec) for spec in split_specs(args.morphology)]
         if not arms:
             raise ValueError("--morphology names no arm")
+        check_output_file(Path(args.out), "--out")
         options = dict(
             steps=args.steps, seed=args.seed, size=args.size, fps=args.fps, every=args.every
         )

@@ -23,11 +23,11 @@ from pathlib import Path
 from morph.cli import HelpFormatter
 from morph.run_dir import AGENT_FILE, CHECKPOINT_FILE
 from morph.sweep.executors import EXECUTORS, make_executor
-from morph.sweep.index import INDEX_CSV, STATUS_DONE
+from morph.sweep.index import INDEX_CSV, STATUS_DONE, RunRecord
 from morph.sweep.load import load_sweep
 from morph.sweep.restore import RESTORED, restore
 from morph.sweep.runner import plan, run_sweep, summarise
-from morph.sweep.schema import DEFAULT_SIZE, RunSpec
+from morph.sweep.schema import DEFAULT_SIZE, RunSpec, Sweep
 from morph.sweep.select import parse_where, select
 
 DEFAULT_ROOT: str = "runs"
@@ -106,6 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         sweep = load_sweep(args.yaml, size=args.size)
         only = select(sweep, parse_where(args.where)) if args.where else None
+        check_runs(sweep, args.root, only)
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -177,9 +178,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     for rec in records:
         if rec.status != STATUS_DONE:
-            first = rec.error.splitlines()[0] if rec.error else rec.note
-            print(f"  {rec.status}: {rec.run_id}: {first}", file=sys.stderr)
+            print(f"  {rec.status}: {rec.run_id}: {failure_line(rec)}", file=sys.stderr)
     return 0 if counts.get(STATUS_DONE, 0) == len(records) else 1
+
+
+def check_runs(sweep: Sweep, root: Path, only: frozenset[str] | None) -> None:
+    """Check the arguments of every (selected) ``morph.train`` run before any starts
+    (:func:`morph.train.cli.check_args`), so that a typo in the YAML is one error naming the run
+    and the value, at once and in a dry run too, rather than a failed run per grid point."""
+    from morph.train.cli import check_args
+
+    for spec in sweep.runs:
+        if spec.program != "morph.train" or (only is not None and spec.run_id not in only):
+            continue
+        try:
+            check_args(spec.command_args(root))
+        except ValueError as err:
+            raise ValueError(f"{sweep.name}: run {spec.run_id}: {err}") from None
+
+
+def failure_line(rec: RunRecord) -> str:
+    """One line for a run that did not finish: the exit code and the last line its program
+    wrote to stderr (its error message), else the record's note."""
+    if not rec.error:
+        return rec.note
+    first, *rest = rec.error.splitlines()
+    last = next((line.strip() for line in reversed(rest) if line.strip()), "")
+    return f"{first}: {last}" if last else first
 
 
 def _as_restored(

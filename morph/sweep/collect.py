@@ -20,6 +20,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from morph.atomic import check_output_dir
 from morph.cli import HelpFormatter
 from morph.export import export_policy
 from morph.run_dir import (
@@ -53,6 +54,11 @@ def collect(root: Path, out: Path) -> list[Path]:
     """Collect every finished run under ``root`` into ``out``; returns the run dirs written."""
     if not root.is_dir():
         raise FileNotFoundError(f"{root} is not a directory of runs")
+    check_output_dir(out, "--out")
+    if not any(root.rglob(CONFIG_FILE)):
+        raise ValueError(
+            f"{root} holds no run (no {CONFIG_FILE} under it): is it a sweep's --root?"
+        )
     sources = init_sources(root)
     written = []
     for done in sorted(root.rglob(DONE_FILE)):
@@ -97,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         written = collect(args.root, args.out)
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, OSError) as err:
         print(f"morph.sweep.collect: error: {err}", file=sys.stderr)
         return 2
     for dest in written:

@@ -18,8 +18,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from morph.cli import HelpFormatter, add_config_flags, config_values
-from morph.config import TrainConfig
+from morph.cli import HelpFormatter, add_config_flags, config_values, given_dests
+from morph.config import RunLayout, TrainConfig, apply_overrides
 from morph.recipes import RECIPES
 from morph.run_dir import (
     CHECKPOINT_FILE,
@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--threads",
         type=int,
         default=1,
-        help="torch CPU threads (1 is fastest for these small networks)",
+        help="torch CPU threads (1 is fastest for these small networks; 0: torch's default)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -158,6 +158,26 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         if kept != derived:
             config = dataclasses.replace(config, derived=tuple(kept))
     return config
+
+
+def check_args(argv: list[str]) -> None:
+    """Check the arguments of a ``morph.train`` run as a run would before it starts, without
+    starting it (a ValueError saying what is wrong): the flags, the backbone and its preset, the
+    ``--set`` overrides, the recipe and the training and evaluation arms. What needs files
+    (``--init-from``, a ``--resume``'s run directory) is left to the run. ``python -m
+    morph.sweep`` checks every run of a sweep this way before it runs any."""
+    from morph.sac import SACConfig
+
+    parser = build_parser()
+    parser.exit_on_error = False
+    try:
+        args = parser.parse_args(argv)
+    except argparse.ArgumentError as err:
+        raise ValueError(str(err)) from None
+    config = config_from_args(args)
+    config.backbone_config()
+    apply_overrides(SACConfig(), config.overrides("sac"), "sac")
+    RunLayout.from_config(config)
 
 
 def _compilable(config: TrainConfig, derived: list[tuple[str, str]]) -> list[tuple[str, str]]:
@@ -225,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.resume and args.run_dir is None:
         parser.error("--resume needs --run-dir")
+    if args.threads < 0:
+        parser.error(f"--threads must be >= 0 (0: torch's default); got {args.threads}")
     import torch  # (here, not at the top: --help and the sweep's flag reading stay light)
 
     from morph.evaluation import format_table
@@ -238,8 +260,9 @@ def main(argv: list[str] | None = None) -> int:
             run_dir = args.run_dir
             if not run_dir.is_dir():
                 raise FileNotFoundError(f"{run_dir} is not a run directory: nothing to resume")
+            given, fields = _resume_flags(parser, argv, args)
             with RunLock(run_dir):
-                config = resumed_config(args, run_dir)
+                config = resumed_config(args, run_dir, given, fields)
                 if config is None:
                     print(f"{run_dir} has already finished ({DONE_FILE} exists)")
                     return 0
@@ -275,6 +298,30 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(results))
     print(f"run directory: {run_dir}")
     return 0
+
+
+_INVOCATION_DESTS = frozenset({"resume", "run_dir", "threads", "no_progress"})
+"""Flags of the invocation itself, which a resumed run may be given freely."""
+
+_OVERRIDE_DESTS = frozenset({"overrides", "updates_per_step", "compile"})
+"""Flags that become ``--set`` overrides (``sac_overrides``, ``backbone_overrides``)."""
+
+
+def _resume_flags(
+    parser: argparse.ArgumentParser, argv: list[str] | None, args: argparse.Namespace
+) -> tuple[TrainConfig | None, set[str]]:
+    """The config a ``--resume`` command line's flags describe, and the config fields they set
+    (None and no fields when it gives only ``--run-dir``, ``--total-steps`` and the options of
+    the invocation); their values are checked as for a new run."""
+    dests = given_dests(parser, sys.argv[1:] if argv is None else argv) - _INVOCATION_DESTS
+    fields = {d for d in dests if d in TrainConfig.__dataclass_fields__}
+    if dests & _OVERRIDE_DESTS:
+        fields |= {"sac_overrides", "backbone_overrides"}
+    if "tags" in dests:
+        fields.add("tags")
+    if not fields - {"total_steps"}:
+        return None, set()
+    return config_from_args(args), fields
 
 
 def _print_warnings(trainer: Trainer) -> None:

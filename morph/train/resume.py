@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -73,9 +74,41 @@ def extend(
     return extended
 
 
-def resumed_config(args: argparse.Namespace, run_dir: Path) -> TrainConfig | None:
+RESUME_MAY_CHANGE: frozenset[str] = frozenset({"total_steps", "init_from"})
+"""Fields a ``--resume`` command line may give other values for: ``total_steps`` extends the run;
+``init_from`` only matters at a run's start (a resumed run continues from its checkpoint, and a
+sweep moved to another root passes another path to the same pretraining)."""
+
+
+def check_resume_flags(
+    run_config: TrainConfig, given: TrainConfig, fields: Collection[str], config_path: Path
+) -> None:
+    """Refuse a ``--resume`` command line that sets one of ``fields`` (the config fields its
+    flags set) to another value than the run's ``config.json``: the run continues as it started,
+    so such a flag would be ignored. The same values pass (a sweep resumes a run with the flags
+    it started it with)."""
+    differ = [
+        f"{name}={getattr(given, name)!r} (the run's: {getattr(run_config, name)!r})"
+        for name in sorted(set(fields) - RESUME_MAY_CHANGE)
+        if getattr(given, name) != getattr(run_config, name)
+    ]
+    if differ:
+        raise ValueError(
+            f"--resume continues the run as {config_path} describes it, and these flags give "
+            f"other values: {'; '.join(differ)}. Drop them (only --total-steps may change, to "
+            "extend the run), or start a new run in another --run-dir"
+        )
+
+
+def resumed_config(
+    args: argparse.Namespace,
+    run_dir: Path,
+    given: TrainConfig | None = None,
+    fields: Collection[str] = (),
+) -> TrainConfig | None:
     """The config of the run in ``run_dir`` (extended to ``--total-steps``), or None when it has
-    finished; call it holding the run's lock."""
+    finished; call it holding the run's lock. ``given`` is the config the command line's flags
+    describe and ``fields`` the fields those flags set (:func:`check_resume_flags`)."""
     config_path = run_dir / CONFIG_FILE
     saved = read_json(config_path)
     names = set(TrainConfig.__dataclass_fields__)
@@ -83,6 +116,8 @@ def resumed_config(args: argparse.Namespace, run_dir: Path) -> TrainConfig | Non
         config = TrainConfig.from_json({k: v for k, v in saved.items() if k in names})
     except ValueError as err:
         raise ValueError(f"{config_path}: {err}") from None
+    if given is not None:
+        check_resume_flags(config, given, fields, config_path)
     checkpoint = run_dir / CHECKPOINT_FILE
     if not checkpoint.exists():
         raise ValueError(f"{run_dir} has no {CHECKPOINT_FILE} to resume from")

@@ -217,12 +217,30 @@ def test_missing_pieces_are_noted_not_fatal(tmp_path: Path, make_run) -> None:
 
 def test_empty_root_and_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "empty").mkdir()
-    assert main([str(tmp_path / "empty"), "--out", str(tmp_path / "r"), "--reps", "5"]) == 0
-    assert "no finished runs under" in (tmp_path / "r" / "report.md").read_text()
+    assert main([str(tmp_path / "empty"), "--out", str(tmp_path / "r"), "--reps", "5"]) == 2
+    assert "no finished run (done.json) under" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()  # no empty report
     assert main([str(tmp_path / "nope"), "--out", str(tmp_path / "r")]) == 2
     assert "does not exist" in capsys.readouterr().err
+    (tmp_path / "afile").write_text("x")
+    assert main([str(tmp_path / "afile"), "--out", str(tmp_path / "r")]) == 2
+    assert "is a file, not a directory" in capsys.readouterr().err
+    paper = tmp_path / "nope.csv"
+    assert main([str(tmp_path / "empty"), "--out", str(tmp_path / "r"), "--paper", str(paper)]) == 2
+    assert f"--paper {paper}" in capsys.readouterr().err
     assert main([str(tmp_path / "empty"), "--out", str(tmp_path / "r"), "--where", "size"]) == 2
     assert "--where expects KEY=VALUE" in capsys.readouterr().err
+
+
+def test_a_where_that_matches_no_run_is_an_error(tmp_path: Path, make_run, capsys) -> None:
+    root = tmp_path / "runs"
+    make_run(root, experiment="d", stage="train", condition="dr", backbone="gru", seed=0,
+             evals={"env1": 0.5})  # fmt: skip
+    out = tmp_path / "r"
+    assert main([str(root), "--out", str(out), "--where", "condition=rd"]) == 2
+    err = capsys.readouterr().err
+    assert "no finished run (done.json) under" in err and "--where condition=rd" in err
+    assert not out.exists()
 
 
 def test_model_labels_become_safe_file_names(tmp_path: Path, make_run) -> None:

@@ -1,5 +1,5 @@
 """Item 3 of issue 13: every CLI answers bad input with one line and exit status 2, never a
-traceback (train, evaluate, render, sweep, bench, analysis.report)."""
+traceback (train, evaluate, render, export, sweep, collect, bench, analysis.report)."""
 
 from __future__ import annotations
 
@@ -24,7 +24,9 @@ ENTRY_POINTS = {
     "morph.train": "morph.train",
     "morph.evaluate": "morph.evaluate",
     "morph.render": "morph.render",
+    "morph.export": "morph.export",
     "morph.sweep": "morph.sweep.__main__",
+    "morph.sweep.collect": "morph.sweep.collect",
     "morph.bench": "morph.bench.__main__",
     "analysis.report": "analysis.report",
 }
@@ -73,11 +75,21 @@ CASES: list[tuple[str, F]] = [
     ("morph.train", lambda f: ["--init-from", str(f["evil"]), "--run-dir", str(f["dir"] / "t")]),
     ("morph.train", lambda f: ["--device", "tpu", "--run-dir", str(f["dir"] / "t")]),
     ("morph.train", lambda f: ["--total-steps", "abc"]),
+    ("morph.train", lambda f: ["--threads", "-2"]),
+    ("morph.train", lambda f: ["--resume", "--run-dir", str(f["run"]), "--backbone", "gru"]),
+    ("morph.train", lambda f: ["--resume", "--run-dir", str(f["run"]), "--envs", "env99"]),
     ("morph.evaluate", lambda f: [str(f["run"]), "--device", "cuda:7"]),
     ("morph.evaluate", lambda f: [str(f["run"]), "--device", "tpu"]),
     ("morph.evaluate", lambda f: [str(f["run"]), "--episodes", "0"]),
     ("morph.evaluate", lambda f: [str(f["run"]), "--envs", "env4", "--out", str(f["dir"])]),
     ("morph.evaluate", lambda f: [str(f["evil"])]),
+    ("morph.evaluate", lambda f: ["scripted", "--envs", "1-1", "--out", str(f["file"] / "x.csv")]),
+    ("morph.evaluate", lambda f: [str(f["file"])]),
+    ("morph.export", lambda f: [str(f["run"]), "--out", str(f["dir"])]),
+    ("morph.export", lambda f: [str(f["run"]), "--out", str(f["file"] / "x.pt")]),
+    ("morph.export", lambda f: [str(f["paper"]), "--out", "x.pt"]),
+    ("morph.sweep.collect", lambda f: [str(f["run"].parent), "--out", str(f["file"])]),
+    ("morph.sweep.collect", lambda f: [str(f["dir"]), "--out", str(f["dir"] / "kept")]),
     ("morph.render", lambda f: ["--morphology", "env4", "--out", str(f["file"] / "a.gif")]),
     ("morph.render", lambda f: ["--morphology", "env4", "--out", "a.gif", "--seed", "-1"]),
     ("morph.render", lambda f: ["--morphology", "env99", "--out", "a.gif"]),
@@ -100,6 +112,9 @@ CASES: list[tuple[str, F]] = [
         lambda f: [str(f["run"]), "--out", str(f["dir"]), "--paper", str(f["dir"])],
     ),
     ("analysis.report", lambda f: [str(f["dir"] / "missing"), "--out", str(f["dir"])]),
+    ("analysis.report", lambda f: [str(f["file"]), "--out", str(f["dir"])]),
+    ("analysis.report", lambda f: [str(f["dir"]), "--out", str(f["dir"] / "r")]),
+    ("analysis.report", lambda f: [str(f["run"]), "--out", str(f["dir"]), "--where", "size=no"]),
 ]
 
 

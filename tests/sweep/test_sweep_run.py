@@ -210,6 +210,47 @@ def test_bad_yaml_is_a_clear_cli_error(tmp_path: Path, capsys: pytest.CaptureFix
     assert "does not exist" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("args", "named"),
+    [
+        ("{backbone: nope}", "unknown backbone 'nope'"),
+        ("{envs: env99}", "env99"),
+        ("{total_steps: -5}", "total_steps must be positive"),
+        ("{set: {sac.nope: 1}}", "nope"),
+        ("{set: {backbone.nope: 1}}", "unknown backbone field 'nope'"),
+    ],
+)
+def test_a_bad_value_in_the_yaml_is_refused_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: str, named: str
+) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        "experiment: e\nargs: {backbone: gru, envs: env4}\ngrid: {seed: [0, 1]}\n"
+        f"stages: [{{name: s, args: {args}}}]\n"
+    )
+    root = tmp_path / "runs"
+    for extra in (["--dry-run"], ["--no-progress"]):
+        assert main([str(bad), "--root", str(root), *extra]) == 2
+        err = capsys.readouterr().err
+        assert "e: run e/s/" in err and named in err, err
+    assert not root.exists()  # nothing started
+
+
+def test_a_failed_run_is_reported_with_its_error_line() -> None:
+    from morph.sweep.__main__ import failure_line
+    from morph.sweep.index import RunRecord
+
+    rec = RunRecord(
+        run_id="e/s/x", experiment="e", stage="s", name="x", status="failed", run_dir=""
+    )
+    rec.error = "exit code 2\npybullet build time: ...\nmorph.train: error: bad --envs\n"
+    assert failure_line(rec) == "exit code 2: morph.train: error: bad --envs"
+    rec.error = "exit code 9"
+    assert failure_line(rec) == "exit code 9"
+    rec.error, rec.note = "", "failed earlier"
+    assert failure_line(rec) == "failed earlier"
+
+
 @pytest.mark.slow
 def test_real_tiny_training_sweep(tmp_path: Path) -> None:
     pytest.importorskip("morph.train")

@@ -347,6 +347,29 @@ def test_resume_of_a_finished_run_is_a_no_op(tmp_path: Path, capsys) -> None:
     assert "already finished" in capsys.readouterr().out
 
 
+def test_resume_refuses_flags_that_differ_from_the_run(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "run"
+    argv = [*TINY, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4",
+            "--total-steps", "100", "--tag", "seed=0", "--run-dir", str(run)]  # fmt: skip
+    assert train.main(argv) == 0
+    capsys.readouterr()
+    # The flags it started with (as a sweep resumes a run), and a new --init-from, pass.
+    assert train.main([*argv, "--resume", "--init-from", str(tmp_path / "elsewhere")]) == 0
+    assert "already finished" in capsys.readouterr().out
+    for flags, named in (
+        (["--backbone", "gru"], "backbone='gru' (the run's: 'mlp')"),
+        (["--set", "sac.lr=0.5"], "sac_overrides="),
+        (["--eval-episodes", "9"], "eval_episodes=9 (the run's: 2)"),
+        (["--tag", "seed=1"], "tags="),
+    ):
+        assert train.main(["--resume", "--run-dir", str(run), *flags]) == 2, flags
+        err = capsys.readouterr().err
+        assert "--resume continues the run as" in err and named in err, (flags, err)
+    # A flag's value is checked as for a new run.
+    assert train.main(["--resume", "--run-dir", str(run), "--envs", "env99"]) == 2
+    assert "env99" in capsys.readouterr().err
+
+
 # ---------------------------------------------------------------- --compile auto
 
 
@@ -504,7 +527,10 @@ def test_hindsight_relabels_into_the_buffer_and_resumes_exactly(
         assert torch.isclose(discounts, torch.tensor(0.99)).any()
     # stopped at 600, mid-episode: the records in progress travel in the checkpoint
     assert _train(tmp_path, *common, "--total-steps", "600", "--run-dir", str(extended)) == 0
-    assert _train(tmp_path, "--resume", "--total-steps", "1200", "--run-dir", str(extended)) == 0
+    assert (
+        _train(tmp_path, *common, "--resume", "--total-steps", "1200", "--run-dir", str(extended))
+        == 0
+    )
 
     def rows(run: Path) -> list[tuple[str, str, str, str]]:
         return [(r["step"], r["morphology"], r["metric"], r["value"])
