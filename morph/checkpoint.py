@@ -106,21 +106,25 @@ def load_checkpoint(
                 f"{match.group(1)}): a morph checkpoint holds only tensors, numbers, strings and "
                 "containers of them"
             ) from None
+        if not zipfile.is_zipfile(path):
+            raise ValueError(_not_a_zip(path)) from None
         raise ValueError(
             f"checkpoint {path} is truncated or corrupt (not a torch.save file morph can read): "
             f"{_detail(err)}"
         ) from None
+    except PermissionError as err:
+        raise ValueError(f"checkpoint {path} could not be read: {err.strerror or err}") from None
     except (
-        RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError, KeyError, IndexError
-    ) as err:  # fmt: skip
+        RuntimeError,
+        EOFError,
+        OSError,
+        zipfile.BadZipFile,
+        ValueError,
+        KeyError,
+        IndexError,
+    ) as err:  # fmt: skip  (torch reports a truncated archive as an OSError, too)
         if not zipfile.is_zipfile(path):
-            # torch.save writes zip archives; other bytes go to torch.load's legacy reader (still
-            # weights_only, so a hostile legacy file is named above), whose errors on arbitrary
-            # bytes are bare KeyErrors and IndexErrors that say nothing
-            raise ValueError(
-                f"checkpoint {path} is truncated or corrupt, or not a checkpoint at all: it is "
-                "not the zip archive torch.save writes"
-            ) from None
+            raise ValueError(_not_a_zip(path)) from None
         raise ValueError(
             f"checkpoint {path} is truncated or corrupt (could not be read by torch.load): "
             f"{_first_line(err)}"
@@ -250,6 +254,17 @@ def _check_weights_only_safe(value: Any, where: str) -> None:
 def _first_line(err: BaseException) -> str:
     lines = [line.strip() for line in str(err).splitlines() if _plain_line(line)]
     return lines[0] if lines else type(err).__name__
+
+
+def _not_a_zip(path: Path) -> str:
+    """The error for a file that is not a zip archive, which every file torch.save writes is.
+    Other bytes go to torch.load's legacy reader (still ``weights_only``, so a hostile legacy
+    file is named as such first), whose errors on arbitrary bytes (bare ``KeyError``s, "unsupported
+    operand") say nothing to a user."""
+    return (
+        f"checkpoint {path} is truncated or corrupt, or not a checkpoint at all: it is not the "
+        "zip archive torch.save writes"
+    )
 
 
 def _detail(err: BaseException) -> str:

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from morph.cli import HelpFormatter
-from morph.run_dir import AGENT_FILE, CHECKPOINT_FILE
+from morph.run_dir import AGENT_FILE, CHECKPOINT_FILE, DONE_FILE
 from morph.sweep.executors import EXECUTORS, make_executor
 from morph.sweep.index import INDEX_CSV, STATUS_DONE, RunRecord
 from morph.sweep.load import load_sweep
@@ -106,7 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         sweep = load_sweep(args.yaml, size=args.size)
         only = select(sweep, parse_where(args.where)) if args.where else None
-        check_runs(sweep, args.root, only)
+        check_runs(sweep, args.root, only, args.restore_from)
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -182,17 +182,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0 if counts.get(STATUS_DONE, 0) == len(records) else 1
 
 
-def check_runs(sweep: Sweep, root: Path, only: frozenset[str] | None) -> None:
-    """Check the arguments of every (selected) ``morph.train`` run before any starts
-    (:func:`morph.train.cli.check_args`), so that a typo in the YAML is one error naming the run
-    and the value, at once and in a dry run too, rather than a failed run per grid point."""
-    from morph.train.cli import check_args
+def check_runs(
+    sweep: Sweep, root: Path, only: frozenset[str] | None, restore_from: Path | None = None
+) -> None:
+    """Check the arguments of every (selected) ``morph.train`` run that may still start before
+    any does (:func:`morph.train.cli.check_args`), so that a typo in the YAML is one error naming
+    the run and the value, at once and in a dry run too, rather than a failed run per grid
+    point. Finished runs (``done.json`` in ``root``, or in ``restore_from`` to be restored) are
+    never started again, so they are not checked: today's code may refuse what they ran with."""
+    from morph.train.cli import build_parser, check_args
 
+    parser = build_parser()
     for spec in sweep.runs:
         if spec.program != "morph.train" or (only is not None and spec.run_id not in only):
             continue
+        homes = [root] if restore_from is None else [root, restore_from]
+        if any((home / spec.run_id / DONE_FILE).exists() for home in homes):
+            continue
         try:
-            check_args(spec.command_args(root))
+            check_args(spec.command_args(root), parser)
         except ValueError as err:
             raise ValueError(f"{sweep.name}: run {spec.run_id}: {err}") from None
 
@@ -202,7 +210,7 @@ def failure_line(rec: RunRecord) -> str:
     wrote to stderr (its error message), else the record's note."""
     if not rec.error:
         return rec.note
-    first, *rest = rec.error.splitlines()
+    first, *rest = rec.error.split("\n")  # (not splitlines: a progress bar's \r is no line)
     last = next((line.strip() for line in reversed(rest) if line.strip()), "")
     return f"{first}: {last}" if last else first
 

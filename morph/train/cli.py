@@ -160,7 +160,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     return config
 
 
-def check_args(argv: list[str]) -> None:
+def check_args(argv: list[str], parser: argparse.ArgumentParser | None = None) -> None:
     """Check the arguments of a ``morph.train`` run as a run would before it starts, without
     starting it (a ValueError saying what is wrong): the flags, the backbone and its preset, the
     ``--set`` overrides, the recipe and the training and evaluation arms. What needs files
@@ -168,16 +168,23 @@ def check_args(argv: list[str]) -> None:
     morph.sweep`` checks every run of a sweep this way before it runs any."""
     from morph.sac import SACConfig
 
-    parser = build_parser()
+    parser = parser or build_parser()
     parser.exit_on_error = False
     try:
         args = parser.parse_args(argv)
     except argparse.ArgumentError as err:
         raise ValueError(str(err)) from None
+    _check_invocation(args)
     config = config_from_args(args)
     config.backbone_config()
     apply_overrides(SACConfig(), config.overrides("sac"), "sac")
     RunLayout.from_config(config)
+
+
+def _check_invocation(args: argparse.Namespace) -> None:
+    """The options of the invocation that no config field checks."""
+    if args.threads < 0:
+        raise ValueError(f"--threads must be >= 0 (0: torch's default); got {args.threads}")
 
 
 def _compilable(config: TrainConfig, derived: list[tuple[str, str]]) -> list[tuple[str, str]]:
@@ -245,8 +252,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.resume and args.run_dir is None:
         parser.error("--resume needs --run-dir")
-    if args.threads < 0:
-        parser.error(f"--threads must be >= 0 (0: torch's default); got {args.threads}")
+    try:
+        _check_invocation(args)
+    except ValueError as err:
+        parser.error(str(err))
     import torch  # (here, not at the top: --help and the sweep's flag reading stay light)
 
     from morph.evaluation import format_table

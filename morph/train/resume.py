@@ -76,8 +76,13 @@ def extend(
 
 RESUME_MAY_CHANGE: frozenset[str] = frozenset({"total_steps", "init_from"})
 """Fields a ``--resume`` command line may give other values for: ``total_steps`` extends the run;
-``init_from`` only matters at a run's start (a resumed run continues from its checkpoint, and a
-sweep moved to another root passes another path to the same pretraining)."""
+``init_from``'s path only matters at a run's start (a resumed run continues from its checkpoint,
+and a sweep passes another path to the same pretraining once it was restored or moved), though
+a scratch run cannot become a fine-tune or the other way round."""
+
+COMPILE_FIELDS: frozenset[str] = frozenset({"compile", "fused"})
+"""SAC fields left out of the comparison: how the update runs, not what it computes; a run
+records the automatic choice (``derived``), and older runs recorded it among their overrides."""
 
 
 def check_resume_flags(
@@ -86,18 +91,60 @@ def check_resume_flags(
     """Refuse a ``--resume`` command line that sets one of ``fields`` (the config fields its
     flags set) to another value than the run's ``config.json``: the run continues as it started,
     so such a flag would be ignored. The same values pass (a sweep resumes a run with the flags
-    it started it with)."""
-    differ = [
-        f"{name}={getattr(given, name)!r} (the run's: {getattr(run_config, name)!r})"
-        for name in sorted(set(fields) - RESUME_MAY_CHANGE)
-        if getattr(given, name) != getattr(run_config, name)
-    ]
+    it started it with). Overrides compare as the configs they resolve to (``--set
+    sac.gamma=.98`` is ``sac.gamma=0.98``; ``--updates-per-step 2`` is ``--set
+    sac.updates_per_step=2``), on the fields the command line names; tags as the labels they
+    leave."""
+    differ: list[str] = []
+    plain = set(fields) - RESUME_MAY_CHANGE - {"sac_overrides", "backbone_overrides", "tags"}
+    for name in sorted(plain):
+        if getattr(given, name) != getattr(run_config, name):
+            differ.append(
+                f"{name}={getattr(given, name)!r} (the run's: {getattr(run_config, name)!r})"
+            )
+    if "init_from" in fields and (given.init_from is None) != (run_config.init_from is None):
+        started = "from scratch" if run_config.init_from is None else "as a fine-tune"
+        differ.append(f"init_from={given.init_from!r} (the run started {started})")
+    if "tags" in fields and dict(given.tags) != dict(run_config.tags):
+        differ.append(f"tags={dict(given.tags)} (the run's: {dict(run_config.tags)})")
+    if "sac_overrides" in fields:
+        named = _named(given.sac_overrides) - COMPILE_FIELDS
+        differ += _differing("sac", named, _sac_fields(given), _sac_fields(run_config))
+    if "backbone_overrides" in fields:
+        named = _named(given.backbone_overrides)
+        mine, theirs = (dataclasses.asdict(c.backbone_config()) for c in (given, run_config))
+        differ += _differing("backbone", named, mine, theirs)
     if differ:
         raise ValueError(
             f"--resume continues the run as {config_path} describes it, and these flags give "
-            f"other values: {'; '.join(differ)}. Drop them (only --total-steps may change, to "
-            "extend the run), or start a new run in another --run-dir"
+            f"other values: {'; '.join(differ)}. Drop them (--total-steps may change, to extend "
+            "the run), or start a new run in another --run-dir"
         )
+
+
+def _named(overrides: Collection[str]) -> set[str]:
+    """The fields ``FIELD=VALUE`` overrides name."""
+    return {o.partition("=")[0].strip() for o in overrides}
+
+
+def _sac_fields(config: TrainConfig) -> dict[str, Any]:
+    """The SAC config ``config`` resolves to, as a dict."""
+    from morph.config import apply_overrides
+    from morph.sac import SACConfig  # (imports torch)
+
+    return dataclasses.asdict(apply_overrides(SACConfig(), config.overrides("sac"), "sac"))
+
+
+def _differing(
+    scope: str, named: Collection[str], given: dict[str, Any], run: dict[str, Any]
+) -> list[str]:
+    """``scope.FIELD=given (the run's: value)`` for every ``named`` field whose resolved values
+    differ (a field the command line does not name is the run's, whatever it is)."""
+    return [
+        f"{scope}.{k}={given.get(k)!r} (the run's: {run.get(k)!r})"
+        for k in sorted(named)
+        if given.get(k) != run.get(k)
+    ]
 
 
 def resumed_config(

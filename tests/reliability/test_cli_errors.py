@@ -152,6 +152,19 @@ def test_bad_input_is_one_line_and_exit_status_2(
     assert len(_message_lines(err)) == 1, err
 
 
+def test_outputs_are_checked_before_the_work_and_a_text_file_is_no_checkpoint(
+    files: dict[str, Path], capsys
+) -> None:
+    from morph import evaluate
+
+    out = str(files["file"] / "x.csv")
+    assert evaluate.main(["scripted", "--envs", "1-1", "--episodes", "1", "--out", out]) == 2
+    printed, err = capsys.readouterr()
+    assert printed == "" and f"{files['file']} is a file, not a directory" in err  # no table
+    assert evaluate.main([str(files["paper"]), "--envs", "1-1"]) == 2
+    assert "not the zip archive torch.save writes" in capsys.readouterr().err
+
+
 SUBPROCESS_CASES = {
     "morph.train": lambda f: ["--resume", "--run-dir", str(f["abc"])],
     "morph.evaluate": lambda f: [str(f["run"]), "--device", "cuda:7"],

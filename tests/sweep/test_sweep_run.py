@@ -236,6 +236,33 @@ def test_a_bad_value_in_the_yaml_is_refused_before_any_run(
     assert not root.exists()  # nothing started
 
 
+def test_finished_runs_are_not_checked_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from morph.sweep.__main__ import check_runs
+    from morph.train import cli as train_cli
+
+    path = tmp_path / "e.yaml"
+    path.write_text(
+        "experiment: e\nargs: {backbone: gru, envs: env4}\ngrid: {seed: [0, 1]}\n"
+        "stages: [{name: s}]\n"
+    )
+    sweep = load_sweep(path)
+    checked: list[str] = []
+    monkeypatch.setattr(train_cli, "check_args", lambda argv, parser=None: checked.append(argv))
+    root, restore = tmp_path / "runs", tmp_path / "results"
+    first, second = (spec.run_id for spec in sweep.runs)
+    (root / first).mkdir(parents=True)
+    (root / first / DONE_FILE).write_text("{}")  # finished here
+    check_runs(sweep, root, None)
+    assert len(checked) == 1 and str(root / second) in checked[0]
+    (restore / second).mkdir(parents=True)
+    (restore / second / DONE_FILE).write_text("{}")  # finished there, to be restored
+    checked.clear()
+    check_runs(sweep, root, None, restore)
+    assert checked == []
+
+
 def test_a_failed_run_is_reported_with_its_error_line() -> None:
     from morph.sweep.__main__ import failure_line
     from morph.sweep.index import RunRecord
@@ -245,6 +272,8 @@ def test_a_failed_run_is_reported_with_its_error_line() -> None:
     )
     rec.error = "exit code 2\npybullet build time: ...\nmorph.train: error: bad --envs\n"
     assert failure_line(rec) == "exit code 2: morph.train: error: bad --envs"
+    rec.error = "exit code -9\nrun  40%|####    | 4000/10000\r run  41%|####"
+    assert failure_line(rec).startswith("exit code -9: run  40%")  # one line, not a fragment
     rec.error = "exit code 9"
     assert failure_line(rec) == "exit code 9"
     rec.error, rec.note = "", "failed earlier"

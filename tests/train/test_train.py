@@ -353,14 +353,26 @@ def test_resume_refuses_flags_that_differ_from_the_run(tmp_path: Path, capsys) -
             "--total-steps", "100", "--tag", "seed=0", "--run-dir", str(run)]  # fmt: skip
     assert train.main(argv) == 0
     capsys.readouterr()
-    # The flags it started with (as a sweep resumes a run), and a new --init-from, pass.
-    assert train.main([*argv, "--resume", "--init-from", str(tmp_path / "elsewhere")]) == 0
-    assert "already finished" in capsys.readouterr().out
+    # The flags it started with (as a sweep resumes a run) pass, and so do the same values
+    # written otherwise, or a part of them.
+    for flags in (
+        [],
+        ["--set", "sac.batch_size=32"],
+        ["--set", "sac.gamma=.99", "--updates-per-step", "1"],
+        ["--tag", "seed=0", "--eval-episodes", "2"],
+    ):
+        assert train.main([*argv, "--resume", *flags]) == 0, flags
+        assert "already finished" in capsys.readouterr().out
+        assert train.main(["--resume", "--run-dir", str(run), *flags]) == 0, flags
+        assert "already finished" in capsys.readouterr().out
     for flags, named in (
         (["--backbone", "gru"], "backbone='gru' (the run's: 'mlp')"),
-        (["--set", "sac.lr=0.5"], "sac_overrides="),
+        (["--set", "sac.actor_lr=0.5"], "sac.actor_lr=0.5 (the run's: 0.0003)"),
+        (["--set", "sac.batch_size=64"], "sac.batch_size=64 (the run's: 32)"),
+        (["--updates-per-step", "2"], "sac.updates_per_step=2.0 (the run's: 1"),
         (["--eval-episodes", "9"], "eval_episodes=9 (the run's: 2)"),
-        (["--tag", "seed=1"], "tags="),
+        (["--tag", "seed=1"], "tags={'seed': '1'} (the run's: {'seed': '0'})"),
+        (["--init-from", str(run)], "(the run started from scratch)"),
     ):
         assert train.main(["--resume", "--run-dir", str(run), *flags]) == 2, flags
         err = capsys.readouterr().err
@@ -368,6 +380,16 @@ def test_resume_refuses_flags_that_differ_from_the_run(tmp_path: Path, capsys) -
     # A flag's value is checked as for a new run.
     assert train.main(["--resume", "--run-dir", str(run), "--envs", "env99"]) == 2
     assert "env99" in capsys.readouterr().err
+    # A run recorded before the compile choice became `derived` (it was an override then)
+    # resumes with its own flags: the check passes and the missing checkpoint is what stops it.
+    old = tmp_path / "old"
+    old.mkdir()
+    config = json.loads((run / CONFIG_FILE).read_text())
+    config["sac"] = {**config.get("sac", {}), "compile": True}
+    config["sac_overrides"] = [*config.get("sac_overrides", []), "compile=true"]
+    (old / CONFIG_FILE).write_text(json.dumps(config))
+    assert train.main([*argv[:-1], str(old), "--resume", "--compile"]) == 2
+    assert "has no checkpoint.pt to resume from" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------- --compile auto
