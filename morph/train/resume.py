@@ -80,10 +80,6 @@ RESUME_MAY_CHANGE: frozenset[str] = frozenset({"total_steps", "init_from"})
 and a sweep passes another path to the same pretraining once it was restored or moved), though
 a scratch run cannot become a fine-tune or the other way round."""
 
-COMPILE_FIELDS: frozenset[str] = frozenset({"compile", "fused"})
-"""SAC fields left out of the comparison: how the update runs, not what it computes; a run
-records the automatic choice (``derived``), and older runs recorded it among their overrides."""
-
 
 def check_resume_flags(
     run_config: TrainConfig, given: TrainConfig, fields: Collection[str], config_path: Path
@@ -93,8 +89,9 @@ def check_resume_flags(
     so such a flag would be ignored. The same values pass (a sweep resumes a run with the flags
     it started it with). Overrides compare as the configs they resolve to (``--set
     sac.gamma=.98`` is ``sac.gamma=0.98``; ``--updates-per-step 2`` is ``--set
-    sac.updates_per_step=2``), on the fields the command line names; tags as the labels they
-    leave."""
+    sac.updates_per_step=2``), on the fields the command line names (so ``--compile`` is
+    compared with the run's recorded decision, automatic or not, only when it is given); tags as
+    the labels they leave."""
     differ: list[str] = []
     plain = set(fields) - RESUME_MAY_CHANGE - {"sac_overrides", "backbone_overrides", "tags"}
     for name in sorted(plain):
@@ -108,7 +105,7 @@ def check_resume_flags(
     if "tags" in fields and dict(given.tags) != dict(run_config.tags):
         differ.append(f"tags={dict(given.tags)} (the run's: {dict(run_config.tags)})")
     if "sac_overrides" in fields:
-        named = _named(given.sac_overrides) - COMPILE_FIELDS
+        named = _named(given.sac_overrides)
         differ += _differing("sac", named, _sac_fields(given), _sac_fields(run_config))
     if "backbone_overrides" in fields:
         named = _named(given.backbone_overrides)

@@ -373,6 +373,7 @@ def test_resume_refuses_flags_that_differ_from_the_run(tmp_path: Path, capsys) -
         (["--eval-episodes", "9"], "eval_episodes=9 (the run's: 2)"),
         (["--tag", "seed=1"], "tags={'seed': '1'} (the run's: {'seed': '0'})"),
         (["--init-from", str(run)], "(the run started from scratch)"),
+        (["--compile"], "sac.compile=True (the run's: False)"),  # 100 steps: not compiled
     ):
         assert train.main(["--resume", "--run-dir", str(run), *flags]) == 2, flags
         err = capsys.readouterr().err
