@@ -114,6 +114,7 @@ def load_checkpoint(
         ) from None
     except PermissionError as err:
         raise ValueError(f"checkpoint {path} could not be read: {err.strerror or err}") from None
+    # (torch reports a truncated archive as an OSError too, and arbitrary bytes as the rest)
     except (
         RuntimeError,
         EOFError,
@@ -122,7 +123,7 @@ def load_checkpoint(
         ValueError,
         KeyError,
         IndexError,
-    ) as err:  # fmt: skip  (torch reports a truncated archive as an OSError, too)
+    ) as err:
         if not zipfile.is_zipfile(path):
             raise ValueError(_not_a_zip(path)) from None
         raise ValueError(

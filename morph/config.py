@@ -251,6 +251,17 @@ class TrainConfig:
 
         return resolve_preset(self.backbone, self.preset, self.overrides("backbone"))
 
+    def sac_config(self) -> Any:
+        """The :class:`morph.sac.SACConfig` this run's SAC :meth:`overrides` give (before a
+        fine-tune's own warm-up, :func:`morph.train.loop.finetune_sac_config`).
+
+        Raises:
+            ValueError: for an unknown SAC field or a value it refuses.
+        """
+        from morph.sac import SACConfig  # (imports torch)
+
+        return apply_overrides(SACConfig(), self.overrides("sac"), "sac")
+
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (tuples become lists, tags and derived values dicts)."""
         out = dataclasses.asdict(self)

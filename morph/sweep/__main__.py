@@ -193,10 +193,10 @@ def check_runs(
     from morph.train.cli import build_parser, check_args
 
     parser = build_parser()
+    homes = [root] if restore_from is None else [root, restore_from]
     for spec in sweep.runs:
         if spec.program != "morph.train" or (only is not None and spec.run_id not in only):
             continue
-        homes = [root] if restore_from is None else [root, restore_from]
         if any((home / spec.run_id / DONE_FILE).exists() for home in homes):
             continue
         try:

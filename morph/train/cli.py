@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from morph.cli import HelpFormatter, add_config_flags, config_values, given_dests
-from morph.config import RunLayout, TrainConfig, apply_overrides
+from morph.config import RunLayout, TrainConfig
 from morph.recipes import RECIPES
 from morph.run_dir import (
     CHECKPOINT_FILE,
@@ -166,8 +166,6 @@ def check_args(argv: list[str], parser: argparse.ArgumentParser | None = None) -
     ``--set`` overrides, the recipe and the training and evaluation arms. What needs files
     (``--init-from``, a ``--resume``'s run directory) is left to the run. ``python -m
     morph.sweep`` checks every run of a sweep this way before it runs any."""
-    from morph.sac import SACConfig
-
     parser = parser or build_parser()
     parser.exit_on_error = False
     try:
@@ -177,7 +175,7 @@ def check_args(argv: list[str], parser: argparse.ArgumentParser | None = None) -
     _check_invocation(args)
     config = config_from_args(args)
     config.backbone_config()
-    apply_overrides(SACConfig(), config.overrides("sac"), "sac")
+    config.sac_config()
     RunLayout.from_config(config)
 
 

@@ -39,7 +39,7 @@ from morph.backbones import get_backbone
 from morph.backbones.base import BackboneSpec
 from morph.buffer import ReplayBuffer
 from morph.checkpoint import capture_rng_state, load_checkpoint, restore_rng_state, save_checkpoint
-from morph.config import RunLayout, TrainConfig, apply_overrides
+from morph.config import RunLayout, TrainConfig
 from morph.envs import MultiMorphologyVectorEnv
 from morph.evaluation import EvalResult, evaluate_policy
 from morph.her import Hindsight
@@ -104,9 +104,7 @@ class Trainer:
         self.hooks = hooks if hooks is not None else NULL_HOOKS
         """Sections and callbacks of the loop (:mod:`morph.hooks`); by default they do nothing."""
         self.backbone_config = config.backbone_config()
-        self.sac_config = finetune_sac_config(
-            apply_overrides(SACConfig(), config.overrides("sac"), "sac"), config
-        )
+        self.sac_config = finetune_sac_config(config.sac_config(), config)
         init = None
         if config.init_from is not None:
             init = load_checkpoint(config.init_from, expected_backbone=config.backbone)

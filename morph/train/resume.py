@@ -106,7 +106,8 @@ def check_resume_flags(
         differ.append(f"tags={dict(given.tags)} (the run's: {dict(run_config.tags)})")
     if "sac_overrides" in fields:
         named = _named(given.sac_overrides)
-        differ += _differing("sac", named, _sac_fields(given), _sac_fields(run_config))
+        mine, theirs = (dataclasses.asdict(c.sac_config()) for c in (given, run_config))
+        differ += _differing("sac", named, mine, theirs)
     if "backbone_overrides" in fields:
         named = _named(given.backbone_overrides)
         mine, theirs = (dataclasses.asdict(c.backbone_config()) for c in (given, run_config))
@@ -122,14 +123,6 @@ def check_resume_flags(
 def _named(overrides: Collection[str]) -> set[str]:
     """The fields ``FIELD=VALUE`` overrides name."""
     return {o.partition("=")[0].strip() for o in overrides}
-
-
-def _sac_fields(config: TrainConfig) -> dict[str, Any]:
-    """The SAC config ``config`` resolves to, as a dict."""
-    from morph.config import apply_overrides
-    from morph.sac import SACConfig  # (imports torch)
-
-    return dataclasses.asdict(apply_overrides(SACConfig(), config.overrides("sac"), "sac"))
 
 
 def _differing(
