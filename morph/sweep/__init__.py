@@ -9,7 +9,7 @@ from morph.sweep.executors import EXECUTORS, LocalExecutor, RayExecutor, make_ex
 from morph.sweep.index import STATUSES, RunRecord, read_index, write_index
 from morph.sweep.jobs import Job, JobResult, run_job
 from morph.sweep.load import load_sweep
-from morph.sweep.runner import plan, run_sweep
+from morph.sweep.runner import SweepStopped, plan, run_sweep
 from morph.sweep.schema import InitFrom, Resources, RunSpec, SpecError, Sweep
 
 __all__ = [
@@ -25,6 +25,7 @@ __all__ = [
     "RunSpec",
     "SpecError",
     "Sweep",
+    "SweepStopped",
     "load_sweep",
     "make_executor",
     "plan",

@@ -10,7 +10,8 @@ Example::
         --restore-from docs/results/runs   # a new machine: the collected runs count as done
 
 Exit status: 0 when every run of the sweep (with ``--where``, every selected run) is done, 1 when
-some failed or were skipped, 2 for a bad YAML or bad arguments.
+some failed or were skipped, 2 for a bad YAML or bad arguments, 128 + N when stopped by signal N
+(SIGTERM, SIGINT: the running runs checkpoint and resume in the next sweep).
 """
 
 from __future__ import annotations
@@ -22,11 +23,12 @@ from pathlib import Path
 
 from morph.cli import HelpFormatter
 from morph.run_dir import AGENT_FILE, CHECKPOINT_FILE, DONE_FILE
+from morph.signals import exit_code
 from morph.sweep.executors import EXECUTORS, make_executor
 from morph.sweep.index import INDEX_CSV, STATUS_DONE, RunRecord
 from morph.sweep.load import load_sweep
 from morph.sweep.restore import RESTORED, restore
-from morph.sweep.runner import plan, run_sweep, summarise
+from morph.sweep.runner import SweepStopped, plan, run_sweep, summarise
 from morph.sweep.schema import DEFAULT_SIZE, RunSpec, Sweep
 from morph.sweep.select import parse_where, select
 
@@ -156,6 +158,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, ImportError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    stopped_by: int | None = None
     try:
         records = run_sweep(
             sweep,
@@ -165,6 +168,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress=not args.no_progress,
             only=only,
         )
+    except SweepStopped as stopped:
+        records, stopped_by = stopped.records, stopped.signum
     finally:
         executor.close()
     if only is not None:
@@ -179,6 +184,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for rec in records:
         if rec.status != STATUS_DONE:
             print(f"  {rec.status}: {rec.run_id}: {failure_line(rec)}", file=sys.stderr)
+    if stopped_by is not None:
+        print(
+            "stopped: rerun the same command to resume the interrupted runs and start the rest",
+            file=sys.stderr,
+        )
+        return exit_code(stopped_by)
     return 0 if counts.get(STATUS_DONE, 0) == len(records) else 1
 
 

@@ -1,7 +1,7 @@
 """Executors: where jobs run. ``local`` (a pool of subprocesses) or ``ray`` (one Ray task a run).
 
-Both have the same three methods: :meth:`submit` a job, :meth:`wait_any` for at least one to
-finish, :meth:`close`. The scheduler in :mod:`morph.sweep.runner` only talks to that interface;
+Both have the same four methods: :meth:`submit` a job, :meth:`wait_any` for at least one to
+finish, :meth:`interrupt` the running ones (a graceful stop of the sweep), :meth:`close`. The scheduler in :mod:`morph.sweep.runner` only talks to that interface;
 a new executor is one new class and one entry of :data:`EXECUTORS`.
 """
 
@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import os
+import signal
+import subprocess
+import threading
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -30,6 +33,10 @@ class Executor(Protocol):
 
     def wait_any(self) -> list[JobResult]:
         """Block until at least one submitted job has finished; return the finished ones."""
+
+    def interrupt(self) -> None:
+        """Ask every running job's program to stop (SIGTERM: it checkpoints and exits); their
+        results still come from :meth:`wait_any`, marked ``interrupted``."""
 
     def close(self) -> None:
         """Cancel what has not started and release the workers."""
@@ -57,10 +64,32 @@ class LocalExecutor:
         self.slots: int | None = workers
         self._pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="sweep")
         self._futures: dict[cf.Future[JobResult], str] = {}
+        self._procs: dict[str, subprocess.Popen[bytes]] = {}
+        self._lock = threading.Lock()
+        self._stopping = False
 
     def submit(self, job: Job) -> None:
         """Queue ``job``."""
-        self._futures[self._pool.submit(run_job, job)] = job.run_id
+        self._futures[self._pool.submit(run_job, job, self._started)] = job.run_id
+
+    def _started(self, run_id: str, proc: subprocess.Popen[bytes] | None) -> None:
+        """Keep the running programs (:data:`morph.sweep.jobs.Started`); one that starts after
+        :meth:`interrupt` is stopped at once."""
+        with self._lock:
+            if proc is None:
+                self._procs.pop(run_id, None)
+                return
+            self._procs[run_id] = proc
+            if self._stopping:
+                proc.send_signal(signal.SIGTERM)
+
+    def interrupt(self) -> None:
+        """Send SIGTERM to every running program, and to any that starts from now on."""
+        with self._lock:
+            self._stopping = True
+            for proc in self._procs.values():
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGTERM)
 
     def wait_any(self) -> list[JobResult]:
         """Block until at least one job has finished."""
@@ -119,6 +148,7 @@ class RayExecutor:
             self.slots = cpus
         self._remote = ray.remote(run_job)
         self._refs: dict[Any, str] = {}
+        self._interrupted: set[Any] = set()
 
     def submit(self, job: Job) -> None:
         """Start ``job`` as a task with ``num_cpus=job.cpus, num_gpus=job.gpus``."""
@@ -135,9 +165,24 @@ class RayExecutor:
             run_id = self._refs.pop(ref)
             try:
                 results.append(self._ray.get(ref))
-            except Exception as exc:  # the worker died, the node was lost
-                results.append(JobResult(run_id, False, None, 0.0, f"ray task error: {exc!r}"))
+            except Exception as exc:  # cancelled by interrupt(); the worker died, the node was lost
+                if ref in self._interrupted:
+                    error = f"interrupted (the sweep stopped): {exc!r}"
+                    results.append(JobResult(run_id, False, None, 0.0, error, interrupted=True))
+                else:
+                    results.append(JobResult(run_id, False, None, 0.0, f"ray task error: {exc!r}"))
+            self._interrupted.discard(ref)
         return results
+
+    def interrupt(self) -> None:
+        """Cancel every running task gently: the KeyboardInterrupt Ray raises in the task makes
+        :func:`morph.sweep.jobs.run_job` forward SIGTERM to its program and wait for it."""
+        for ref in list(self._refs):
+            self._interrupted.add(ref)
+            try:
+                self._ray.cancel(ref, force=False)
+            except Exception:  # already finished or lost: nothing to cancel
+                pass
 
     def close(self) -> None:
         """Cancel unfinished tasks and shut the Ray connection down."""

@@ -29,16 +29,19 @@ STATUS_FAILED: str = "failed"
 STATUS_SKIPPED: str = "skipped-dependency-failed"
 STATUS_PENDING: str = "pending"
 STATUS_ELSEWHERE: str = "in-progress-elsewhere"
+STATUS_INTERRUPTED: str = "interrupted"
 STATUSES: tuple[str, ...] = (
     STATUS_DONE,
     STATUS_FAILED,
     STATUS_SKIPPED,
     STATUS_PENDING,
     STATUS_ELSEWHERE,
+    STATUS_INTERRUPTED,
 )
-"""Run statuses: finished; failed (see ``error``); not run because its dependency did not finish;
-not run yet (interrupted sweep, or a dry run); left alone because another process holds its run
-directory, or that of its dependency (another sweep, or a ``morph.train`` started by hand)."""
+"""Run statuses: finished; failed (see ``error``); not run because its dependency failed;
+not run yet (interrupted sweep, a dependency interrupted, or a dry run); left alone because
+another process holds its run directory, or that of its dependency (another sweep, or a
+``morph.train`` started by hand); stopped by SIGTERM or SIGINT, to resume in the next sweep."""
 
 INDEX_COLUMNS: tuple[str, ...] = (
     "run_id",

@@ -4,7 +4,14 @@ The program runs as ``[sys.executable, "-m", program, *args]`` (``sys.executable
 that executes the job: the sweep itself, or a Ray worker), with its stdout and stderr appended to
 ``stdout.log`` and ``stderr.log`` in the run directory. A run fails when the program exits non-zero
 or exits 0 without writing ``done.json``; the failure is written to ``error.txt`` (exit code and the
-tail of this attempt's stderr). A crash of the program cannot take the sweep down.
+tail of this attempt's stderr). A crash of the program cannot take the sweep down. A program
+stopped by SIGTERM or SIGINT (:func:`morph.signals.was_stopped`) was interrupted, not failed: no
+``error.txt`` is written, so the next sweep resumes it from its checkpoint without
+``--retry-failed``.
+
+The program runs in a session of its own, so a Ctrl-C in the sweep's terminal reaches the sweep
+only; the sweep forwards one SIGTERM to each running program (:meth:`Executor.interrupt
+<morph.sweep.executors.Executor.interrupt>`), which checkpoints and exits.
 
 A job owns its run directory while it runs: it takes the run's lock (:mod:`morph.run_lock`) before
 it looks at or changes anything there and hands it to the program, which inherits the locked
@@ -16,10 +23,11 @@ finished meanwhile is not rerun, and a run that has gained a checkpoint is resum
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +41,7 @@ from morph.run_dir import (
     remove_temporary_files,
 )
 from morph.run_lock import RunInUse, RunLock
+from morph.signals import was_stopped
 
 ERROR_FILE: str = "error.txt"
 """Written to the run directory when a run fails: the exit code and the stderr tail."""
@@ -57,6 +66,9 @@ STALE_FILES: tuple[str, ...] = (CONFIG_FILE, METRICS_FILE, EVAL_FILE)
 
 PREVIOUS_ERROR_FILE: str = "error.previous.txt"
 """Where the ``error.txt`` of the attempt before the current one is kept."""
+
+WAIT_POLL_S: float = 0.5
+"""How long one wait for the program lasts before the job looks again (see :func:`_wait`)."""
 
 THREAD_ENV_VARS: tuple[str, ...] = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
 """Set to the run's CPU count unless already set, so parallel runs do not oversubscribe cores."""
@@ -107,6 +119,8 @@ class JobResult:
         error: ``None`` on success; else the exit code and the stderr tail.
         elsewhere: non-empty when another process had the run: "run DIR is in use by pid N"
             (``ok`` False, nothing done), or that it was found finished (``ok`` True).
+        interrupted: the program was stopped by SIGTERM or SIGINT (``ok`` False, ``error`` says
+            how); it resumes in the next sweep.
     """
 
     run_id: str
@@ -115,6 +129,12 @@ class JobResult:
     wall_time_s: float
     error: str | None = None
     elsewhere: str = ""
+    interrupted: bool = False
+
+
+Started = Callable[[str, "subprocess.Popen[bytes] | None"], None]
+"""Told the run id and the program's process when it starts, and ``None`` when it has ended
+(the local executor keeps the running processes, to forward a stop to them)."""
 
 
 def _tail(path: Path, offset: int) -> str:
@@ -128,8 +148,12 @@ def _tail(path: Path, offset: int) -> str:
     return "\n".join(lines)[-STDERR_TAIL_CHARS:]
 
 
-def run_job(job: Job) -> JobResult:
+def run_job(job: Job, started: Started | None = None) -> JobResult:
     """Execute ``job`` and record its outcome in the run directory; never raises for a failed run.
+
+    Args:
+        job: the run.
+        started: called with the program's process once it runs and with ``None`` once it ended.
 
     Returns:
         The :class:`JobResult`; a failure is also written to ``error.txt``.
@@ -146,12 +170,14 @@ def run_job(job: Job) -> JobResult:
         error = f"could not lock the run directory: {type(exc).__name__}: {exc}"
         return JobResult(job.run_id, False, None, 0.0, error)
     try:
-        return _run_locked(job, run_dir, lock, start)
+        return _run_locked(job, run_dir, lock, start, started)
     finally:
         lock.release()
 
 
-def _run_locked(job: Job, run_dir: Path, lock: RunLock, start: float) -> JobResult:
+def _run_locked(
+    job: Job, run_dir: Path, lock: RunLock, start: float, started: Started | None
+) -> JobResult:
     """:func:`run_job` once the run's lock is held."""
     if (run_dir / DONE_FILE).exists():
         return JobResult(job.run_id, True, None, 0.0, elsewhere="found finished")
@@ -178,24 +204,28 @@ def _run_locked(job: Job, run_dir: Path, lock: RunLock, start: float) -> JobResu
         offset = stderr_path.stat().st_size if stderr_path.exists() else 0
         pass_fds = () if lock.fd is None else (lock.fd,)
         with (run_dir / STDOUT_FILE).open("ab") as out, stderr_path.open("ab") as err:
-            proc = subprocess.run(
+            proc = subprocess.Popen(
                 command,
                 stdout=out,
                 stderr=err,
                 env=env,
                 cwd=job.cwd,
-                check=False,
                 pass_fds=pass_fds,
+                start_new_session=True,
             )
+            returncode = _wait(proc, job.run_id, started)
         wall = time.monotonic() - start
-        if proc.returncode != 0:
+        if was_stopped(returncode):
+            error = f"interrupted (exit code {returncode}): resumes in the next sweep"
+            return JobResult(job.run_id, False, returncode, wall, error, interrupted=True)
+        if returncode != 0:
             tail = _tail(stderr_path, offset)
-            error = f"exit code {proc.returncode}\n{tail}".rstrip()
+            error = f"exit code {returncode}\n{tail}".rstrip()
         elif not (run_dir / DONE_FILE).exists():
             error = f"exit code 0 but {DONE_FILE} was not written\n{_tail(stderr_path, offset)}".rstrip()
         else:
             return JobResult(job.run_id, True, 0, wall)
-        exit_code: int | None = proc.returncode
+        exit_code: int | None = returncode
     except Exception as exc:  # an OSError launching it, a full disk: still one failed run
         wall = time.monotonic() - start
         error = f"could not run the program: {type(exc).__name__}: {exc}"
@@ -205,3 +235,23 @@ def _run_locked(job: Job, run_dir: Path, lock: RunLock, start: float) -> JobResu
     except OSError:
         pass
     return JobResult(job.run_id, False, exit_code, wall, error)
+
+
+def _wait(proc: subprocess.Popen[bytes], run_id: str, started: Started | None) -> int:
+    """Wait for the program; on a KeyboardInterrupt here (a Ray task cancelled by the sweep),
+    forward SIGTERM to it, so it checkpoints, and wait for it to exit."""
+    if started is not None:
+        started(run_id, proc)
+    try:
+        try:
+            while True:  # in short waits: Ray delivers its KeyboardInterrupt between bytecodes
+                try:
+                    return proc.wait(timeout=WAIT_POLL_S)
+                except subprocess.TimeoutExpired:
+                    continue
+        except KeyboardInterrupt:
+            proc.send_signal(signal.SIGTERM)
+            return proc.wait()
+    finally:
+        if started is not None:
+            started(run_id, None)

@@ -22,6 +22,14 @@ sweep cut short leaves whole seeds rather than every pretraining and no fine-tun
 seed it was cut in, the pretraining (the zero-shot result) and its fine-tune before the baseline.
 Every change is written to the index at once, so a killed sweep leaves an index that is true up
 to the kill.
+
+Stopping (SIGTERM, SIGINT: :mod:`morph.signals`): the sweep starts no more runs and forwards
+SIGTERM to the running ones (:meth:`Executor.interrupt <morph.sweep.executors.Executor.interrupt>`),
+which write a checkpoint and exit; they become ``interrupted``, the runs not started stay
+``pending``, the index is written, and :func:`run_sweep` raises :class:`SweepStopped`. A run
+interrupted on its own (its program got the signal, the sweep did not) is ``interrupted`` too,
+and the runs that start from it stay ``pending``. Either way the next sweep resumes them, with no
+``--retry-failed``.
 """
 
 from __future__ import annotations
@@ -37,11 +45,13 @@ from tqdm import tqdm
 
 from morph.run_dir import CHECKPOINT_FILE, DONE_FILE
 from morph.run_lock import holder
+from morph.signals import StopRequest
 from morph.sweep.executors import Executor
 from morph.sweep.index import (
     STATUS_DONE,
     STATUS_ELSEWHERE,
     STATUS_FAILED,
+    STATUS_INTERRUPTED,
     STATUS_PENDING,
     STATUS_SKIPPED,
     RunRecord,
@@ -51,6 +61,15 @@ from morph.sweep.index import (
 from morph.sweep.jobs import ERROR_FILE, Job, JobResult
 from morph.sweep.schema import RunSpec, Sweep
 from morph.zoo import is_zoo
+
+
+class SweepStopped(Exception):
+    """The sweep stopped on signal ``signum``; ``records`` are the index rows it wrote."""
+
+    def __init__(self, signum: int, records: list[RunRecord]) -> None:
+        super().__init__(f"the sweep stopped on signal {signum}")
+        self.signum = signum
+        self.records = records
 
 
 @dataclass(frozen=True)
@@ -198,7 +217,7 @@ def _job(spec: RunSpec, root: Path, resume: bool, cwd: str) -> Job:
 
 class _Progress:
     def __init__(self, total: int, name: str, enabled: bool) -> None:
-        self.counts = {"done": 0, "failed": 0, "skipped": 0, "elsewhere": 0}
+        self.counts = {"done": 0, "failed": 0, "skipped": 0, "elsewhere": 0, "interrupted": 0}
         self.bar = tqdm(total=total, desc=name, unit="run", disable=not enabled, file=sys.stderr)
 
     def count(self, status: str) -> None:
@@ -207,7 +226,11 @@ class _Progress:
             STATUS_FAILED: "failed",
             STATUS_SKIPPED: "skipped",
             STATUS_ELSEWHERE: "elsewhere",
-        }[status]
+            STATUS_INTERRUPTED: "interrupted",
+        }.get(status)
+        if key is None:  # pending: not run, and not to run in this sweep
+            self.bar.update(1)
+            return
         self.counts[key] += 1
         self.bar.update(1)
         self.bar.set_postfix(self.counts, refresh=True)
@@ -237,6 +260,10 @@ def run_sweep(
 
     Returns:
         The index rows of every run of the sweep, in sweep order.
+
+    Raises:
+        SweepStopped: on SIGTERM or SIGINT, once the running runs have stopped and the index is
+            written.
     """
     root = Path(root).absolute()
     cwd = os.getcwd()
@@ -289,9 +316,19 @@ def run_sweep(
         records[rid].note = "running"
 
     slots = executor.slots
+    stop = StopRequest(
+        f"morph.sweep {sweep.name}",
+        "stopping the running runs (each writes a checkpoint), starting no more",
+        on_stop=executor.interrupt,
+    )
 
     def dispatch() -> None:
         """Skip the waiting runs whose dependency will not be done; start ready ones by priority."""
+        if stop.requested:
+            for rid in waiting:
+                records[rid].note = "not started: the sweep was stopped"
+            waiting.clear()
+            return
         moved = True
         while moved:  # a skip or a failed start can skip dependents in the next pass
             moved = False
@@ -308,6 +345,8 @@ def run_sweep(
                 if state == STATUS_ELSEWHERE:  # left to the process that has its dependency
                     note = f"dependency {dep} is in progress elsewhere"
                     finish(rid, STATUS_ELSEWHERE, note=note, error="")
+                elif state == STATUS_INTERRUPTED:  # it resumes in the next sweep, then this runs
+                    finish(rid, STATUS_PENDING, note=f"dependency {dep} interrupted", error="")
                 else:
                     finish(rid, STATUS_SKIPPED, note=f"dependency {dep} {state}", error="")
             for rid in sorted(ready, key=order.__getitem__):
@@ -318,16 +357,17 @@ def run_sweep(
                 start(rid)
 
     try:
-        save()
-        while True:
-            dispatch()
+        with stop:
             save()
-            if not running:
-                break
-            for result in executor.wait_any():
-                running.discard(result.run_id)
-                _record_result(records[result.run_id], result, planned[result.run_id].resume)
-                bar.count(records[result.run_id].status)
+            while True:
+                dispatch()
+                save()
+                if not running:
+                    break
+                for result in executor.wait_any():
+                    running.discard(result.run_id)
+                    _record_result(records[result.run_id], result, planned[result.run_id].resume)
+                    bar.count(records[result.run_id].status)
     finally:
         bar.close()
         for rec in records.values():
@@ -335,7 +375,10 @@ def run_sweep(
             if rec.status == STATUS_ELSEWHERE and (Path(rec.run_dir) / DONE_FILE).exists():
                 rec.status, rec.note, rec.updated_at = STATUS_DONE, "done elsewhere", _now()
         save()
-    return [records[r.run_id] for r in sweep.runs]
+    rows = [records[r.run_id] for r in sweep.runs]
+    if stop.signum is not None:
+        raise SweepStopped(stop.signum, rows)
+    return rows
 
 
 def _dependency(spec: RunSpec, records: Mapping[str, RunRecord]) -> tuple[str | None, str]:
@@ -355,7 +398,9 @@ def _record_result(rec: RunRecord, result: JobResult, resumed: bool) -> None:
     rec.note = "resumed" if resumed else "ran"
     rec.exit_code = result.exit_code
     rec.wall_time_s = round(result.wall_time_s, 3)
-    if result.ok:
+    if result.interrupted:
+        rec.status, rec.error = STATUS_INTERRUPTED, result.error or "interrupted"
+    elif result.ok:
         rec.status, rec.error = STATUS_DONE, ""
     else:
         rec.status, rec.error = STATUS_FAILED, result.error or "failed"

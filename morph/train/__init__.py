@@ -16,6 +16,7 @@ from typing import Any
 
 _EXPORTS: dict[str, str] = {
     "Trainer": "loop",
+    "Stopped": "loop",
     "finetune_sac_config": "loop",
     "describe_parameters": "loop",
     "run_warnings": "loop",

@@ -13,6 +13,7 @@ import argparse
 import dataclasses
 import os
 import shutil
+import signal
 import sys
 import time
 from pathlib import Path
@@ -257,7 +258,8 @@ def main(argv: list[str] | None = None) -> int:
     import torch  # (here, not at the top: --help and the sweep's flag reading stay light)
 
     from morph.evaluation import format_table
-    from morph.train.loop import Trainer
+    from morph.signals import exit_code
+    from morph.train.loop import Stopped, Trainer
     from morph.train.resume import resumed_config
 
     if args.threads > 0:
@@ -295,6 +297,16 @@ def main(argv: list[str] | None = None) -> int:
                 _remove_temporaries(run_dir)
                 _print_warnings(trainer)
                 results = trainer.run()
+    except Stopped as stopped:
+        name = signal.Signals(stopped.signum).name
+        print(
+            f"morph.train: stopped by {name} at step {stopped.step:,} of {config.total_steps:,}; "
+            f"the checkpoint is written: resume with python -m morph.train --resume --run-dir "
+            f"{run_dir}",
+            file=sys.stderr,
+            flush=True,
+        )
+        return exit_code(stopped.signum)
     except RunInUse as err:
         print(f"morph.train: {err}; skipped", file=sys.stderr)
         return RUN_IN_USE_EXIT_CODE

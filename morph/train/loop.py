@@ -18,6 +18,11 @@ the replay buffer (unless ``--no-save-buffer``), every RNG state, the envs' stat
 ``metrics.csv`` rows written after that checkpoint are dropped so none is duplicated, and a
 ``metrics.csv`` that lacks rows logged before it (deleted, truncated) is refused, not continued.
 One process at a time works on a run directory (:mod:`morph.run_lock`).
+
+SIGTERM or SIGINT (a preempted job, ``kill``, Ctrl-C) does not lose the steps since the last
+checkpoint: the loop finishes the step it is in, writes a checkpoint and raises :class:`Stopped`
+(:mod:`morph.signals`); the CLI then exits with status 128 + the signal's number, and
+``--resume`` continues exactly as from a periodic checkpoint.
 """
 
 from __future__ import annotations
@@ -62,6 +67,7 @@ from morph.run_dir import (
 )
 from morph.sac import SACAgent, SACConfig, updates_due
 from morph.sac.state import saved_token_units
+from morph.signals import StopRequest
 from morph.train.plateau import PlateauRule, PlateauState, training_arms_evaluated
 
 
@@ -85,6 +91,15 @@ def inherit_token_units(sac: SACConfig, config: TrainConfig, saved: dict[str, An
     if explicit:
         return sac
     return dataclasses.replace(sac, token_units=saved_token_units(saved))
+
+
+class Stopped(Exception):
+    """The training stopped on a stop signal after writing a checkpoint at ``step``."""
+
+    def __init__(self, signum: int, step: int) -> None:
+        super().__init__(f"stopped by signal {signum} at step {step}; the checkpoint is written")
+        self.signum = signum
+        self.step = step
 
 
 class Trainer:
@@ -434,63 +449,73 @@ class Trainer:
         obs = self.obs
         assert obs is not None
         hooks = self.hooks
+        stop = StopRequest("morph.train", "writing a checkpoint after this step, then stopping")
         try:
-            while (
-                self.step < cfg.total_steps and not self._out_of_time() and not self.plateau.stopped
-            ):
-                arms = list(self.env.morphologies)  # before the step: auto-reset may resample
-                with hooks.section("act"):
-                    actions = self._explore(obs)  # [K, N_max] unit
-                with hooks.section("env"):
-                    next_obs, reward, terminated, truncated, infos = self.env.step(
-                        actions * self.action_scale
-                    )
-                done = terminated | truncated
-                stored_next = _where_done(done, obs.mask, infos.get("final_obs"), next_obs)
-                groups = np.array([self.layout.group_of(m) for m in arms], dtype=np.int64)
-                with hooks.section("buffer add"):
-                    self._store(obs, actions, reward, stored_next, terminated, truncated, groups)
-                if self.hindsight is not None:
-                    with hooks.section("hindsight"):
-                        self._relabel(actions, stored_next, done, next_obs)
-                for i in np.flatnonzero(done):
-                    episode = (float(infos["episode_return"][i]), bool(infos["is_success"][i]))
-                    ep_stats[arms[i].label].append(episode)
-                    bar.episode(*episode)
-                obs = next_obs
-                self.step += k
-                bar.update(k)
-                owed = updates_due(self.sac_config, self.step) - self.agent.num_updates
-                if len(self.buffer) >= self.sac_config.batch_size:
-                    for _ in range(owed):
-                        with hooks.section("buffer sample"):
-                            batch = self.buffer.sample(self.sac_config.batch_size)
-                        with hooks.section("update"):
-                            stats = self.agent.update(batch)
-                        hooks.on_update(self, stats)
-                self.wall_time = time.perf_counter() - t0
-                if self.step >= next_log:
-                    now = time.perf_counter()
-                    rate = (self.step - s_last) / max(now - t_last, 1e-9)
-                    t_last, s_last = now, self.step
-                    writer.write(self.step, self.wall_time, _train_rows(ep_stats, stats, rate))
-                    ep_stats.clear()
-                    next_log = _next_multiple(self.step, cfg.log_every)
-                # A periodic evaluation due at the last step is left to the final one (one row per
-                # step and arm, from the final evaluation's episodes).
-                if cfg.eval_every and next_eval <= self.step < cfg.total_steps:
-                    results = self._evaluate(None, cfg.eval_episodes)
-                    self._count_plateau(results)
-                    if not self.plateau.stopped:  # (else the final evaluation has this step)
-                        writer.write(self.step, self.wall_time, _eval_rows(results))
-                    latest_success = float(np.mean([r.success_rate for r in results]))
-                    bar.evaluated(latest_success)
-                    next_eval = _next_multiple(self.step, cfg.eval_every)
-                if self.step >= next_ckpt:
-                    self.obs = obs
-                    self.save()
-                    bar.interrupted()
-                    next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
+            with stop:
+                while (
+                    self.step < cfg.total_steps
+                    and not self._out_of_time()
+                    and not self.plateau.stopped
+                ):
+                    arms = list(self.env.morphologies)  # before the step: auto-reset may resample
+                    with hooks.section("act"):
+                        actions = self._explore(obs)  # [K, N_max] unit
+                    with hooks.section("env"):
+                        next_obs, reward, terminated, truncated, infos = self.env.step(
+                            actions * self.action_scale
+                        )
+                    done = terminated | truncated
+                    stored_next = _where_done(done, obs.mask, infos.get("final_obs"), next_obs)
+                    groups = np.array([self.layout.group_of(m) for m in arms], dtype=np.int64)
+                    with hooks.section("buffer add"):
+                        self._store(
+                            obs, actions, reward, stored_next, terminated, truncated, groups
+                        )
+                    if self.hindsight is not None:
+                        with hooks.section("hindsight"):
+                            self._relabel(actions, stored_next, done, next_obs)
+                    for i in np.flatnonzero(done):
+                        episode = (float(infos["episode_return"][i]), bool(infos["is_success"][i]))
+                        ep_stats[arms[i].label].append(episode)
+                        bar.episode(*episode)
+                    obs = next_obs
+                    self.step += k
+                    bar.update(k)
+                    owed = updates_due(self.sac_config, self.step) - self.agent.num_updates
+                    if len(self.buffer) >= self.sac_config.batch_size:
+                        for _ in range(owed):
+                            with hooks.section("buffer sample"):
+                                batch = self.buffer.sample(self.sac_config.batch_size)
+                            with hooks.section("update"):
+                                stats = self.agent.update(batch)
+                            hooks.on_update(self, stats)
+                    self.wall_time = time.perf_counter() - t0
+                    if self.step >= next_log:
+                        now = time.perf_counter()
+                        rate = (self.step - s_last) / max(now - t_last, 1e-9)
+                        t_last, s_last = now, self.step
+                        writer.write(self.step, self.wall_time, _train_rows(ep_stats, stats, rate))
+                        ep_stats.clear()
+                        next_log = _next_multiple(self.step, cfg.log_every)
+                    # A periodic evaluation due at the last step is left to the final one (one row per
+                    # step and arm, from the final evaluation's episodes).
+                    if cfg.eval_every and next_eval <= self.step < cfg.total_steps:
+                        results = self._evaluate(None, cfg.eval_episodes)
+                        self._count_plateau(results)
+                        if not self.plateau.stopped:  # (else the final evaluation has this step)
+                            writer.write(self.step, self.wall_time, _eval_rows(results))
+                        latest_success = float(np.mean([r.success_rate for r in results]))
+                        bar.evaluated(latest_success)
+                        next_eval = _next_multiple(self.step, cfg.eval_every)
+                    if self.step >= next_ckpt:
+                        self.obs = obs
+                        self.save()
+                        bar.interrupted()
+                        next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
+                    if stop.requested:  # SIGTERM / SIGINT: keep every step done so far
+                        self.obs = obs
+                        self.save()
+                        raise Stopped(int(stop.signum or 0), self.step)
             bar.close()
             self.obs = obs
             results = self._evaluate(writer, cfg.final_eval_episodes)

@@ -9,6 +9,9 @@ logistic curve (faster with ``--init-from``), ``eval.csv``, a ``checkpoint.pt`` 
 * ``FAKE_TRAIN_LOG=PATH``: append one line per invocation (``run_dir resume``) to PATH;
 * ``FAKE_TRAIN_SLEEP=S``: sleep S seconds after writing config.json, as a run that takes time.
 
+As ``morph.train`` does, it writes its checkpoint and exits 128 + 15 on SIGTERM. It writes its pid
+to ``fake.pid`` in the run directory, so a test can signal it or check it has ended.
+
 It is run with its directory on ``PYTHONPATH`` (``program: fake_train``).
 """
 
@@ -17,6 +20,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -31,6 +35,9 @@ from morph.run_dir import (
     MetricsWriter,
     write_eval_csv,
 )
+
+PID_FILE = "fake.pid"
+"""Where the fake writes its process id."""
 
 
 def _kv(text: str) -> tuple[str, str]:
@@ -101,6 +108,13 @@ def main() -> int:
             "morph_version": "fake",
         },
     )
+    (run_dir / PID_FILE).write_text(str(os.getpid()))
+
+    def stop(signum: int, frame: object) -> None:
+        atomic_write_bytes(run_dir / CHECKPOINT_FILE, b"fake checkpoint of a stopped run")
+        sys.exit(128 + signum)
+
+    signal.signal(signal.SIGTERM, stop)
     time.sleep(float(os.environ.get("FAKE_TRAIN_SLEEP", "0")))
     fail = {s for s in os.environ.get("FAKE_TRAIN_FAIL_SEEDS", "").split(",") if s}
     if str(a.seed) in fail:

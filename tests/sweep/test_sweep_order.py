@@ -33,6 +33,9 @@ class OneSlot:
         Path(job.run_dir, CHECKPOINT_FILE).write_bytes(b"")  # what a fine-tune's start checks
         return [JobResult(job.run_id, True, 0, 0.0)]
 
+    def interrupt(self) -> None:
+        pass
+
     def close(self) -> None:
         pass
 

@@ -1,17 +1,22 @@
-"""The Ray executor on a local Ray with 2 CPUs: one test, a couple of fake jobs."""
+"""The Ray executor on a local Ray with 2 CPUs: one test (one Ray start), a few fake jobs."""
 
 from __future__ import annotations
 
+import os
+import time
 from pathlib import Path
 
 import pytest
+from fake_train import PID_FILE  # tests/sweep/fake_train.py
 
-from morph.sweep import RayExecutor, load_sweep, read_index, run_sweep
+from morph.run_dir import CHECKPOINT_FILE
+from morph.sweep import Job, RayExecutor, load_sweep, read_index, run_sweep
+from morph.sweep.jobs import ERROR_FILE
 
 HERE = Path(__file__).resolve().parent
 
 
-def test_ray_executor_runs_jobs_and_isolates_a_failure(tmp_path: Path) -> None:
+def test_ray_executor_runs_jobs_isolates_a_failure_and_stops_gently(tmp_path: Path) -> None:
     pytest.importorskip("ray")
     yaml_path = tmp_path / "ray.yaml"
     yaml_path.write_text(
@@ -32,9 +37,38 @@ stages: [{{name: train}}]
 
         assert ray.cluster_resources().get("CPU") == 2
         records = run_sweep(sweep, tmp_path / "runs", executor, progress=False)
+        stopped = _interrupt_a_sleeping_job(executor, tmp_path / "stopped")
     finally:
         executor.close()
+    # interrupt(): the task forwarded SIGTERM, the program checkpointed and ended, no error.txt
+    assert stopped.interrupted and not stopped.ok
+    assert (tmp_path / "stopped" / CHECKPOINT_FILE).exists()
+    assert not (tmp_path / "stopped" / ERROR_FILE).exists()
+    with pytest.raises(ProcessLookupError):
+        os.kill(int((tmp_path / "stopped" / PID_FILE).read_text()), 0)
     status = {r.name: r.status for r in records}
     assert status == {"gru-scratch-s0": "done", "gru-scratch-s1": "failed"}
     failed = next(r for r in read_index(tmp_path / "runs" / "rayexp") if r.status == "failed")
     assert failed.exit_code == 3 and "fake failure on purpose" in failed.error
+
+
+def _interrupt_a_sleeping_job(executor: RayExecutor, run_dir: Path):
+    """Submit a fake run that sleeps 120 s, interrupt it once it runs, return its result."""
+    job = Job(
+        run_id="rayexp/train/sleeper",
+        run_dir=str(run_dir),
+        program="fake_train",
+        args=("--backbone", "gru", "--envs", "env4", "--run-dir", str(run_dir)),
+        cwd=str(HERE),
+        env={"PYTHONPATH": str(HERE), "FAKE_TRAIN_SLEEP": "120"},
+    )
+    executor.submit(job)
+    deadline = time.monotonic() + 60
+    while not (run_dir / PID_FILE).exists() or not (run_dir / PID_FILE).read_text():
+        assert time.monotonic() < deadline, "the Ray task did not start its program"
+        time.sleep(0.05)
+    executor.interrupt()
+    start = time.monotonic()
+    (result,) = executor.wait_any()
+    assert time.monotonic() - start < 60  # stopped, not slept out
+    return result

@@ -290,46 +290,51 @@ def _wait_for(path: Path, timeout: float) -> None:
         time.sleep(0.05)
 
 
-@pytest.mark.slow
-def test_sigkill_then_resume_continues_exactly(tmp_path: Path) -> None:
-    """A run killed with SIGKILL resumes: step counter continues, metrics neither lost nor doubled,
-    and the result equals that of an uninterrupted run with the same seed."""
-    args = ["--backbone", "mlp", "--envs", "1-1,env4", "--eval-envs", "env4", "--seed", "3",
-            "--total-steps", "1200", "--eval-every", "400", "--checkpoint-every", "400"]  # fmt: skip
-    full = tmp_path / "full"
-    assert _train(tmp_path, *args, "--run-dir", str(full)) == 0
+_KILL_ARGS = ["--backbone", "mlp", "--envs", "1-1,env4", "--eval-envs", "env4", "--seed", "3",
+              "--total-steps", "1200", "--eval-every", "400", "--checkpoint-every", "400"]  # fmt: skip
+"""The run the kill tests interrupt: checkpoints at 400 and 800 of 1,200 steps."""
 
-    killed = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "morph.train", *TINY, *args, "--run-dir", str(killed)]
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """:data:`_KILL_ARGS` run to the end without interruption."""
+    full = tmp_path_factory.mktemp("uninterrupted") / "full"
+    assert train.main([*TINY, *_KILL_ARGS, "--run-dir", str(full)]) == 0
+    return full
+
+
+def _start_and_signal(run_dir: Path, sig: signal.Signals) -> subprocess.Popen:
+    """Start :data:`_KILL_ARGS` in a subprocess and send it ``sig`` once it has logged rows past its
+    first checkpoint (rows the checkpoint does not cover); return the ended process."""
+    cmd = [sys.executable, "-m", "morph.train", *TINY, *_KILL_ARGS, "--run-dir", str(run_dir)]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        _wait_for(killed / CHECKPOINT_FILE, timeout=120)
-        # Let it run past the checkpoint, so metrics rows exist that the checkpoint does not cover.
+        _wait_for(run_dir / CHECKPOINT_FILE, timeout=120)
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
-            rows = _metric_rows(killed) if (killed / METRICS_FILE).exists() else []
+            rows = _metric_rows(run_dir) if (run_dir / METRICS_FILE).exists() else []
             if any(int(r["step"]) > 400 for r in rows) or proc.poll() is not None:
                 break
             time.sleep(0.05)
-        proc.send_signal(signal.SIGKILL)
+        proc.send_signal(sig)
     finally:
-        proc.wait(timeout=30)
-    if (killed / DONE_FILE).exists():
+        proc.wait(timeout=60)
+    if (run_dir / DONE_FILE).exists():
         pytest.skip("the run finished before it could be killed (machine too fast)")
-    step_at_kill = int(load_checkpoint(killed / CHECKPOINT_FILE)["step"])
-    assert 0 < step_at_kill < 1200
+    return proc
 
+
+def _assert_resumes_exactly(killed: Path, full: Path) -> None:
+    """``--resume`` of ``killed`` ends as the uninterrupted run ``full``: every metrics row once,
+    learning quantities and the final evaluation equal."""
     assert train.main(["--resume", "--run-dir", str(killed), "--no-progress"]) == 0
-    done = json.loads((killed / DONE_FILE).read_text())
-    assert done["step"] == 1200
-
+    assert json.loads((killed / DONE_FILE).read_text())["step"] == 1200
     full_rows = _metric_rows(full)
     killed_rows = _metric_rows(killed)
     key = lambda r: (int(r["step"]), r["morphology"], r["metric"])  # noqa: E731
     assert sorted(map(key, killed_rows)) == sorted(map(key, full_rows))  # none lost or doubled
 
-    # Exact resume: learning quantities equal the uninterrupted run's.
     def values(rows):
         return {key(r): float(r["value"]) for r in rows if r["metric"] not in ("env_steps_per_s",)}
 
@@ -337,6 +342,37 @@ def test_sigkill_then_resume_continues_exactly(tmp_path: Path) -> None:
     for k in a:
         assert a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-6), k
     assert (full / EVAL_FILE).read_text() == (killed / EVAL_FILE).read_text()
+
+
+@pytest.mark.slow
+def test_sigkill_then_resume_continues_exactly(tmp_path: Path, uninterrupted: Path) -> None:
+    """A run killed with SIGKILL resumes from its last periodic checkpoint: step counter
+    continues, metrics neither lost nor doubled, and the result equals that of an uninterrupted
+    run with the same seed."""
+    killed = tmp_path / "killed"
+    _start_and_signal(killed, signal.SIGKILL)
+    step_at_kill = int(load_checkpoint(killed / CHECKPOINT_FILE)["step"])
+    assert 0 < step_at_kill < 1200
+    _assert_resumes_exactly(killed, uninterrupted)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_signal_checkpoints_the_step_it_arrives_in(
+    tmp_path: Path, uninterrupted: Path, sig: signal.Signals
+) -> None:
+    """SIGTERM (a preemption, ``kill``) or SIGINT (Ctrl-C): the run writes a checkpoint at the step
+    it is in, past the periodic one, says so, exits 128 + the signal's number, and resumes
+    exactly."""
+    stopped = tmp_path / "stopped"
+    proc = _start_and_signal(stopped, sig)
+    err = proc.stderr.read().decode() if proc.stderr is not None else ""
+    assert proc.returncode == 128 + sig, err
+    assert f"stopped by {sig.name} at step" in err and "--resume" in err
+    step = int(load_checkpoint(stopped / CHECKPOINT_FILE)["step"])
+    logged = max(int(r["step"]) for r in _metric_rows(stopped))
+    assert 400 < step < 1200 and step >= logged  # no row the checkpoint does not cover
+    _assert_resumes_exactly(stopped, uninterrupted)
 
 
 def test_resume_of_a_finished_run_is_a_no_op(tmp_path: Path, capsys) -> None:
