@@ -1,12 +1,12 @@
-"""Graceful stops: SIGTERM and SIGINT ask a training or a sweep to stop at a safe point.
+"""Graceful stops: SIGTERM, SIGINT and SIGHUP ask a training or a sweep to stop at a safe point.
 
-A cluster that preempts a job, ``kill PID`` and Ctrl-C all send one of these. The default
+A cluster that preempts a job, ``kill PID``, Ctrl-C and a closed terminal all send one of these. The default
 actions end the process at once: a training loses the steps since its last checkpoint and a sweep
 leaves its trainings running without it. Inside :class:`StopRequest` the first such signal is
 only recorded (:attr:`StopRequest.signum`); the loop that owns it checks it at a safe point, writes
-what it must (a checkpoint, the sweep's index) and exits with :func:`exit_code`. The first signal
-also restores the previous handlers, so a second one takes the default action: a stop that hangs
-can still be forced.
+what it must (a checkpoint, the sweep's index) and exits with :func:`exit_code`. The handler does
+nothing else (the owner polls), and it restores the previous handlers, so a second signal takes
+the default action: a stop that hangs can still be forced.
 
 A signal whose disposition is "ignore" when the block starts stays ignored (``nohup`` ignores
 SIGHUP, a background job may ignore SIGINT), and nothing is installed outside the main thread,
@@ -18,11 +18,10 @@ from __future__ import annotations
 import os
 import signal
 import threading
-from collections.abc import Callable
 from types import FrameType, TracebackType
 from typing import Any
 
-STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGTERM, signal.SIGINT)
+STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 """The signals that ask for a graceful stop."""
 
 
@@ -46,15 +45,14 @@ class StopRequest:
         label: who is stopping, for the one line written to stderr when the signal arrives
             (``"morph.train"``).
         action: what happens next, for that line (``"stopping after this step"``).
-        on_stop: called in the handler, once, right after the first signal (the sweep forwards
-            the stop to its trainings there, since its main thread may be blocked waiting on
-            them).
+        enabled: with ``False`` the block installs nothing (a benchmark's training, which has
+            nothing to keep).
     """
 
-    def __init__(self, label: str, action: str, on_stop: Callable[[], None] | None = None) -> None:
+    def __init__(self, label: str, action: str, *, enabled: bool = True) -> None:
         self.label = label
         self.action = action
-        self.on_stop = on_stop
+        self.enabled = enabled
         self.signum: int | None = None
         self._previous: dict[int, Any] = {}
 
@@ -64,7 +62,7 @@ class StopRequest:
         return self.signum is not None
 
     def __enter__(self) -> StopRequest:
-        if threading.current_thread() is not threading.main_thread():
+        if not self.enabled or threading.current_thread() is not threading.main_thread():
             return self
         for sig in STOP_SIGNALS:
             current = signal.getsignal(sig)
@@ -83,9 +81,9 @@ class StopRequest:
         self._restore()
 
     def _restore(self) -> None:
-        for sig, handler in self._previous.items():
+        previous, self._previous = self._previous, {}  # (a signal may land in this loop)
+        for sig, handler in previous.items():
             signal.signal(sig, handler)
-        self._previous.clear()
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         self.signum = signum
@@ -93,6 +91,7 @@ class StopRequest:
         name = signal.Signals(signum).name
         # os.write: a print() here could interrupt another print() of the main thread
         line = f"{self.label}: {name} received: {self.action} (send it again to stop at once)\n"
-        os.write(2, line.encode())
-        if self.on_stop is not None:
-            self.on_stop()
+        try:
+            os.write(2, line.encode())
+        except OSError:  # a hung-up terminal: the stop matters, not the line
+            pass

@@ -23,15 +23,20 @@ def recorded_sigterm():
 def test_the_first_signal_is_recorded_and_the_second_reaches_the_previous_handler(
     recorded_sigterm: list[int], capfd: pytest.CaptureFixture[str]
 ) -> None:
-    calls: list[str] = []
-    with StopRequest("morph.test", "stopping soon", on_stop=lambda: calls.append("stop")) as stop:
+    with StopRequest("morph.test", "stopping soon") as stop:
         assert not stop.requested
         os.kill(os.getpid(), signal.SIGTERM)
         assert stop.requested and stop.signum == signal.SIGTERM
-        assert recorded_sigterm == [] and calls == ["stop"]
+        assert recorded_sigterm == []
         os.kill(os.getpid(), signal.SIGTERM)  # the previous handler again
-        assert recorded_sigterm == [signal.SIGTERM] and calls == ["stop"]
+        assert recorded_sigterm == [signal.SIGTERM] and stop.signum == signal.SIGTERM
     assert "morph.test: SIGTERM received: stopping soon" in capfd.readouterr().err
+
+
+def test_a_disabled_request_installs_nothing(recorded_sigterm: list[int]) -> None:
+    with StopRequest("morph.test", "x", enabled=False) as stop:
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert recorded_sigterm == [signal.SIGTERM] and not stop.requested
 
 
 def test_the_previous_handlers_come_back_after_the_block(recorded_sigterm: list[int]) -> None:
@@ -71,6 +76,6 @@ def test_outside_the_main_thread_nothing_is_installed() -> None:
 def test_exit_codes() -> None:
     assert exit_code(signal.SIGTERM) == 143 and exit_code(signal.SIGINT) == 130
     assert was_stopped(143) and was_stopped(130) and was_stopped(-signal.SIGTERM)
-    assert was_stopped(-signal.SIGINT)
+    assert was_stopped(-signal.SIGINT) and was_stopped(128 + signal.SIGHUP)
     # an out-of-memory kill, a crash, success and "never started" are not stops
     assert not any(was_stopped(c) for c in (-signal.SIGKILL, 137, 1, 2, 0, None))

@@ -31,8 +31,9 @@ class Executor(Protocol):
     def submit(self, job: Job) -> None:
         """Queue ``job``; it starts when the executor has room."""
 
-    def wait_any(self) -> list[JobResult]:
-        """Block until at least one submitted job has finished; return the finished ones."""
+    def wait_any(self, timeout: float | None = None) -> list[JobResult]:
+        """Block until at least one submitted job has finished, or ``timeout`` seconds have
+        passed; return the finished ones (none on a timeout)."""
 
     def interrupt(self) -> None:
         """Ask every running job's program to stop (SIGTERM: it checkpoints and exits); their
@@ -91,11 +92,11 @@ class LocalExecutor:
                 if proc.poll() is None:
                     proc.send_signal(signal.SIGTERM)
 
-    def wait_any(self) -> list[JobResult]:
-        """Block until at least one job has finished."""
+    def wait_any(self, timeout: float | None = None) -> list[JobResult]:
+        """Block until at least one job has finished (or ``timeout`` seconds have passed)."""
         if not self._futures:
             return []
-        done, _ = cf.wait(list(self._futures), return_when=cf.FIRST_COMPLETED)
+        done, _ = cf.wait(list(self._futures), timeout=timeout, return_when=cf.FIRST_COMPLETED)
         results = []
         for fut in done:
             run_id = self._futures.pop(fut)
@@ -155,11 +156,11 @@ class RayExecutor:
         ref = self._remote.options(num_cpus=job.cpus, num_gpus=job.gpus, max_retries=0).remote(job)
         self._refs[ref] = job.run_id
 
-    def wait_any(self) -> list[JobResult]:
-        """Block until at least one task has finished."""
+    def wait_any(self, timeout: float | None = None) -> list[JobResult]:
+        """Block until at least one task has finished (or ``timeout`` seconds have passed)."""
         if not self._refs:
             return []
-        ready, _ = self._ray.wait(list(self._refs), num_returns=1)
+        ready, _ = self._ray.wait(list(self._refs), num_returns=1, timeout=timeout)
         results = []
         for ref in ready:
             run_id = self._refs.pop(ref)

@@ -5,8 +5,8 @@ that executes the job: the sweep itself, or a Ray worker), with its stdout and s
 ``stdout.log`` and ``stderr.log`` in the run directory. A run fails when the program exits non-zero
 or exits 0 without writing ``done.json``; the failure is written to ``error.txt`` (exit code and the
 tail of this attempt's stderr). A crash of the program cannot take the sweep down. A program
-stopped by SIGTERM or SIGINT (:func:`morph.signals.was_stopped`) was interrupted, not failed: no
-``error.txt`` is written, so the next sweep resumes it from its checkpoint without
+stopped by SIGTERM, SIGINT or SIGHUP (:func:`morph.signals.was_stopped`) was interrupted, not
+failed: no ``error.txt`` is written, so the next sweep resumes it from its checkpoint without
 ``--retry-failed``.
 
 The program runs in a session of its own, so a Ctrl-C in the sweep's terminal reaches the sweep
@@ -119,8 +119,8 @@ class JobResult:
         error: ``None`` on success; else the exit code and the stderr tail.
         elsewhere: non-empty when another process had the run: "run DIR is in use by pid N"
             (``ok`` False, nothing done), or that it was found finished (``ok`` True).
-        interrupted: the program was stopped by SIGTERM or SIGINT (``ok`` False, ``error`` says
-            how); it resumes in the next sweep.
+        interrupted: the program was stopped by SIGTERM, SIGINT or SIGHUP (``ok`` False,
+            ``error`` says how); it resumes in the next sweep.
     """
 
     run_id: str

@@ -23,10 +23,10 @@ seed it was cut in, the pretraining (the zero-shot result) and its fine-tune bef
 Every change is written to the index at once, so a killed sweep leaves an index that is true up
 to the kill.
 
-Stopping (SIGTERM, SIGINT: :mod:`morph.signals`): the sweep starts no more runs and forwards
-SIGTERM to the running ones (:meth:`Executor.interrupt <morph.sweep.executors.Executor.interrupt>`),
-which write a checkpoint and exit; they become ``interrupted``, the runs not started stay
-``pending``, the index is written, and :func:`run_sweep` raises :class:`SweepStopped`. A run
+Stopping (SIGTERM, SIGINT, SIGHUP: :mod:`morph.signals`): within a second the sweep starts no
+more runs and forwards SIGTERM to the running ones (:meth:`Executor.interrupt <morph.sweep.executors.Executor.interrupt>`),
+which write a checkpoint and exit; they become ``interrupted`` (so do the tasks a Ray cluster
+had queued), the runs not started stay ``pending``, the index is written, and :func:`run_sweep` raises :class:`SweepStopped`. A run
 interrupted on its own (its program got the signal, the sweep did not) is ``interrupted`` too,
 and the runs that start from it stay ``pending``. Either way the next sweep resumes them, with no
 ``--retry-failed``.
@@ -61,6 +61,9 @@ from morph.sweep.index import (
 from morph.sweep.jobs import ERROR_FILE, Job, JobResult
 from morph.sweep.schema import RunSpec, Sweep
 from morph.zoo import is_zoo
+
+STOP_POLL_S: float = 1.0
+"""How often the scheduler, waiting for its runs, looks whether it was asked to stop."""
 
 
 class SweepStopped(Exception):
@@ -319,7 +322,6 @@ def run_sweep(
     stop = StopRequest(
         f"morph.sweep {sweep.name}",
         "stopping the running runs (each writes a checkpoint), starting no more",
-        on_stop=executor.interrupt,
     )
 
     def dispatch() -> None:
@@ -350,7 +352,7 @@ def run_sweep(
                 else:
                     finish(rid, STATUS_SKIPPED, note=f"dependency {dep} {state}", error="")
             for rid in sorted(ready, key=order.__getitem__):
-                if slots is not None and len(running) >= slots:
+                if stop.requested or (slots is not None and len(running) >= slots):
                     break
                 waiting.remove(rid)
                 moved = True
@@ -359,12 +361,16 @@ def run_sweep(
     try:
         with stop:
             save()
+            forwarded = False
             while True:
                 dispatch()
                 save()
                 if not running:
                     break
-                for result in executor.wait_any():
+                if stop.requested and not forwarded:  # (here, not in the handler: Ray re-entry)
+                    executor.interrupt()
+                    forwarded = True
+                for result in executor.wait_any(timeout=STOP_POLL_S):
                     running.discard(result.run_id)
                     _record_result(records[result.run_id], result, planned[result.run_id].resume)
                     bar.count(records[result.run_id].status)

@@ -307,6 +307,13 @@ def main(argv: list[str] | None = None) -> int:
             flush=True,
         )
         return exit_code(stopped.signum)
+    except KeyboardInterrupt:  # a second Ctrl-C while the first was being handled
+        print(
+            "morph.train: stopped at once; the last periodic checkpoint holds the run "
+            "(--resume continues from it)",
+            file=sys.stderr,
+        )
+        return exit_code(signal.SIGINT)
     except RunInUse as err:
         print(f"morph.train: {err}; skipped", file=sys.stderr)
         return RUN_IN_USE_EXIT_CODE

@@ -19,10 +19,10 @@ the replay buffer (unless ``--no-save-buffer``), every RNG state, the envs' stat
 ``metrics.csv`` that lacks rows logged before it (deleted, truncated) is refused, not continued.
 One process at a time works on a run directory (:mod:`morph.run_lock`).
 
-SIGTERM or SIGINT (a preempted job, ``kill``, Ctrl-C) does not lose the steps since the last
-checkpoint: the loop finishes the step it is in, writes a checkpoint and raises :class:`Stopped`
-(:mod:`morph.signals`); the CLI then exits with status 128 + the signal's number, and
-``--resume`` continues exactly as from a periodic checkpoint.
+SIGTERM, SIGINT or SIGHUP (a preempted job, ``kill``, Ctrl-C, a closed terminal) does not lose the
+steps since the last checkpoint: the loop finishes the step it is in, writes a checkpoint and
+raises :class:`Stopped` (:mod:`morph.signals`); the CLI then exits with status 128 + the signal's
+number, and ``--resume`` continues exactly as from a periodic checkpoint.
 """
 
 from __future__ import annotations
@@ -192,6 +192,7 @@ class Trainer:
             self.plateau_rule = PlateauRule(config.stop_at_success, config.stop_patience, watched)
         self.plateau = PlateauState()
         self.step = 0
+        self._saved_step: int | None = None  # the step of the last checkpoint written or read
         self.wall_time = 0.0
         self.obs: VecObs | None = None
         self.ep_stats: dict[str, list[tuple[float, bool]]] = defaultdict(list)
@@ -262,6 +263,7 @@ class Trainer:
             "plateau": self.plateau.state_dict(),
         }
         save_checkpoint(self.run_dir / CHECKPOINT_FILE, payload)
+        self._saved_step = self.step
 
     def restore(self) -> None:
         """Load the run's checkpoint (for ``--resume``)."""
@@ -279,6 +281,7 @@ class Trainer:
             self.nstep.load_state_dict(ckpt["nstep"])
         restore_rng_state(ckpt["rng"], self.np_rng)
         self.step = int(ckpt["step"])
+        self._saved_step = self.step
         self.wall_time = float(ckpt["wall_time"])
         self.plateau = PlateauState.from_saved(ckpt.get("plateau"), self.config.total_steps)
         self.ep_stats = defaultdict(list)
@@ -373,8 +376,20 @@ class Trainer:
             return "plateau"
         return "total_steps" if self.step >= self.config.total_steps else "max_wall_time"
 
-    def run(self, resume: bool = False) -> list[EvalResult]:
-        """Train to ``total_steps``, evaluate, write ``eval.csv`` and ``done.json``."""
+    def _stop(self, stop: StopRequest) -> None:
+        """Write the checkpoint of this step (unless the periodic one just did) and raise
+        :class:`Stopped`."""
+        if self._saved_step != self.step:
+            self.save()
+        raise Stopped(int(stop.signum or 0), self.step)
+
+    def run(self, resume: bool = False, *, stop_on_signal: bool = True) -> list[EvalResult]:
+        """Train to ``total_steps``, evaluate, write ``eval.csv`` and ``done.json``.
+
+        With ``stop_on_signal`` (the default), SIGTERM, SIGINT or SIGHUP stops the run after the
+        step it arrives in, with a checkpoint there (:class:`Stopped`); one that arrives during
+        the final evaluation lets the run finish.
+        """
         cfg = self.config
         check_mirrors(tensorboard=cfg.tensorboard, wandb=cfg.wandb)  # before anything is written
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -449,7 +464,11 @@ class Trainer:
         obs = self.obs
         assert obs is not None
         hooks = self.hooks
-        stop = StopRequest("morph.train", "writing a checkpoint after this step, then stopping")
+        stop = StopRequest(
+            "morph.train",
+            "writing a checkpoint after this step, then stopping",
+            enabled=stop_on_signal,
+        )
         try:
             with stop:
                 while (
@@ -512,26 +531,27 @@ class Trainer:
                         self.save()
                         bar.interrupted()
                         next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
-                    if stop.requested:  # SIGTERM / SIGINT: keep every step done so far
+                    if stop.requested:  # SIGTERM / SIGINT / SIGHUP: keep every step done so far
                         self.obs = obs
-                        self.save()
-                        raise Stopped(int(stop.signum or 0), self.step)
-            bar.close()
-            self.obs = obs
-            results = self._evaluate(writer, cfg.final_eval_episodes)
-            write_eval_csv(self.run_dir / EVAL_FILE, [r.as_row() for r in results])
-            self.save()
-            atomic_write_json(
-                self.run_dir / DONE_FILE,
-                {
-                    "step": self.step,
-                    "wall_time": self.wall_time,
-                    "stopped_by": self._stopped_by(),
-                    "num_updates": self.agent.num_updates,
-                    "warnings": warnings,
-                    "eval": [r.as_row() for r in results],
-                },
-            )
+                        self._stop(stop)
+                bar.close()
+                self.obs = obs
+                if stop.requested:  # (one that arrives during the final evaluation waits for it)
+                    self._stop(stop)
+                results = self._evaluate(writer, cfg.final_eval_episodes)
+                write_eval_csv(self.run_dir / EVAL_FILE, [r.as_row() for r in results])
+                self.save()
+                atomic_write_json(
+                    self.run_dir / DONE_FILE,
+                    {
+                        "step": self.step,
+                        "wall_time": self.wall_time,
+                        "stopped_by": self._stopped_by(),
+                        "num_updates": self.agent.num_updates,
+                        "warnings": warnings,
+                        "eval": [r.as_row() for r in results],
+                    },
+                )
         finally:
             bar.close()
             writer.close()

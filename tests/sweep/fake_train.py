@@ -40,6 +40,16 @@ PID_FILE = "fake.pid"
 """Where the fake writes its process id."""
 
 
+def pid_of(run_dir: Path, timeout: float = 60.0) -> int:
+    """The pid of the fake running in ``run_dir``, once it has started and can be stopped (an
+    AssertionError after ``timeout`` seconds)."""
+    deadline = time.monotonic() + timeout
+    while not (run_dir / PID_FILE).exists():
+        assert time.monotonic() < deadline, f"{run_dir} did not start within {timeout}s"
+        time.sleep(0.05)
+    return int((run_dir / PID_FILE).read_text())
+
+
 def _kv(text: str) -> tuple[str, str]:
     key, eq, value = text.partition("=")
     if not eq or not key:
@@ -108,13 +118,13 @@ def main() -> int:
             "morph_version": "fake",
         },
     )
-    (run_dir / PID_FILE).write_text(str(os.getpid()))
 
     def stop(signum: int, frame: object) -> None:
         atomic_write_bytes(run_dir / CHECKPOINT_FILE, b"fake checkpoint of a stopped run")
         sys.exit(128 + signum)
 
     signal.signal(signal.SIGTERM, stop)
+    atomic_write_bytes(run_dir / PID_FILE, str(os.getpid()).encode())  # (once it can be stopped)
     time.sleep(float(os.environ.get("FAKE_TRAIN_SLEEP", "0")))
     fail = {s for s in os.environ.get("FAKE_TRAIN_FAIL_SEEDS", "").split(",") if s}
     if str(a.seed) in fail:

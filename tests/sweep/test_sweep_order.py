@@ -27,7 +27,7 @@ class OneSlot:
         self.in_flight.append(job)
         self.most_at_once = max(self.most_at_once, len(self.in_flight))
 
-    def wait_any(self) -> list[JobResult]:
+    def wait_any(self, timeout: float | None = None) -> list[JobResult]:
         job = self.in_flight.pop(0)
         Path(job.run_dir).mkdir(parents=True, exist_ok=True)
         Path(job.run_dir, CHECKPOINT_FILE).write_bytes(b"")  # what a fine-tune's start checks

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
 import pytest
-from fake_train import PID_FILE  # tests/sweep/fake_train.py
+from fake_train import pid_of  # tests/sweep/fake_train.py
+from test_sweep_stop import alive
 
 from morph.run_dir import CHECKPOINT_FILE
 from morph.sweep import Job, RayExecutor, load_sweep, read_index, run_sweep
@@ -37,15 +37,14 @@ stages: [{{name: train}}]
 
         assert ray.cluster_resources().get("CPU") == 2
         records = run_sweep(sweep, tmp_path / "runs", executor, progress=False)
-        stopped = _interrupt_a_sleeping_job(executor, tmp_path / "stopped")
+        stopped, stopped_pid = _interrupt_a_sleeping_job(executor, tmp_path / "stopped")
     finally:
         executor.close()
     # interrupt(): the task forwarded SIGTERM, the program checkpointed and ended, no error.txt
     assert stopped.interrupted and not stopped.ok
     assert (tmp_path / "stopped" / CHECKPOINT_FILE).exists()
     assert not (tmp_path / "stopped" / ERROR_FILE).exists()
-    with pytest.raises(ProcessLookupError):
-        os.kill(int((tmp_path / "stopped" / PID_FILE).read_text()), 0)
+    assert not alive(stopped_pid)
     status = {r.name: r.status for r in records}
     assert status == {"gru-scratch-s0": "done", "gru-scratch-s1": "failed"}
     failed = next(r for r in read_index(tmp_path / "runs" / "rayexp") if r.status == "failed")
@@ -53,7 +52,7 @@ stages: [{{name: train}}]
 
 
 def _interrupt_a_sleeping_job(executor: RayExecutor, run_dir: Path):
-    """Submit a fake run that sleeps 120 s, interrupt it once it runs, return its result."""
+    """Submit a fake run that sleeps 120 s, interrupt it once it runs; its result and pid."""
     job = Job(
         run_id="rayexp/train/sleeper",
         run_dir=str(run_dir),
@@ -63,12 +62,9 @@ def _interrupt_a_sleeping_job(executor: RayExecutor, run_dir: Path):
         env={"PYTHONPATH": str(HERE), "FAKE_TRAIN_SLEEP": "120"},
     )
     executor.submit(job)
-    deadline = time.monotonic() + 60
-    while not (run_dir / PID_FILE).exists() or not (run_dir / PID_FILE).read_text():
-        assert time.monotonic() < deadline, "the Ray task did not start its program"
-        time.sleep(0.05)
+    pid = pid_of(run_dir)
     executor.interrupt()
     start = time.monotonic()
     (result,) = executor.wait_any()
     assert time.monotonic() - start < 60  # stopped, not slept out
-    return result
+    return result, pid

@@ -11,11 +11,10 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-from fake_train import PID_FILE  # tests/sweep/fake_train.py
+from fake_train import pid_of  # tests/sweep/fake_train.py
 from test_sweep_run import fake_yaml, invocations
 
 from morph.run_dir import CHECKPOINT_FILE, DONE_FILE
@@ -43,16 +42,8 @@ def _start_sweep(yaml_path: Path, root: Path, sleep: float) -> subprocess.Popen[
     )
 
 
-def _pid_of(run_dir: Path, timeout: float = 60.0) -> int:
-    """The fake run's pid, once it has written it."""
-    deadline = time.monotonic() + timeout
-    while not (run_dir / PID_FILE).exists() or not (run_dir / PID_FILE).read_text():
-        assert time.monotonic() < deadline, f"{run_dir} did not start within {timeout}s"
-        time.sleep(0.05)
-    return int((run_dir / PID_FILE).read_text())
-
-
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` still exists."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -75,14 +66,14 @@ def test_a_stopped_sweep_stops_its_runs_and_the_next_one_resumes_them(
     run_dir = pretrain.run_dir(root)
     proc = _start_sweep(yaml_path, root, sleep=120)
     try:
-        pid = _pid_of(run_dir)
+        pid = pid_of(run_dir)
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)  # well before the fake's 120 s sleep ends
     finally:
         proc.kill()
     assert proc.returncode == 128 + sig, err
     assert f"{sig.name} received" in err and "rerun the same command" in err
-    assert not _alive(pid)  # the sweep took its run down with it
+    assert not alive(pid)  # the sweep took its run down with it
     assert (run_dir / CHECKPOINT_FILE).exists() and not (run_dir / ERROR_FILE).exists()
     assert _statuses(root) == {
         "pretrain/scratch": "interrupted",
@@ -108,7 +99,7 @@ def test_a_run_stopped_on_its_own_is_interrupted_not_failed(
     pretrain = next(r for r in load_sweep(yaml_path).runs if r.stage == "pretrain")
     proc = _start_sweep(yaml_path, root, sleep=2)
     try:
-        os.kill(_pid_of(pretrain.run_dir(root)), signal.SIGTERM)
+        os.kill(pid_of(pretrain.run_dir(root)), signal.SIGTERM)
         out, err = proc.communicate(timeout=60)
     finally:
         proc.kill()

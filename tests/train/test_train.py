@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from reliability.tiny import TINY  # tests/reliability/tiny.py: a run of a few seconds
+from reliability.tiny import TINY, wait_for  # tests/reliability/tiny.py
 
 from morph import evaluate, train
 from morph.backbones import BACKBONES
@@ -282,14 +282,6 @@ def test_refuses_to_overwrite_a_run(tmp_path: Path, capsys) -> None:
     assert "--resume" in capsys.readouterr().err
 
 
-def _wait_for(path: Path, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while not path.exists():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"{path} did not appear within {timeout}s")
-        time.sleep(0.05)
-
-
 _KILL_ARGS = ["--backbone", "mlp", "--envs", "1-1,env4", "--eval-envs", "env4", "--seed", "3",
               "--total-steps", "1200", "--eval-every", "400", "--checkpoint-every", "400"]  # fmt: skip
 """The run the kill tests interrupt: checkpoints at 400 and 800 of 1,200 steps."""
@@ -308,9 +300,17 @@ def _start_and_signal(run_dir: Path, sig: signal.Signals) -> subprocess.Popen:
     first checkpoint (rows the checkpoint does not cover); return the ended process."""
     cmd = [sys.executable, "-m", "morph.train", *TINY, *_KILL_ARGS, "--run-dir", str(run_dir)]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    with (run_dir.parent / "stderr.txt").open("wb") as err:  # read by the caller
+        proc = subprocess.Popen(
+            cmd,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            # SIGINT's default back: a test runner in the background may ignore it
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        )
     try:
-        _wait_for(run_dir / CHECKPOINT_FILE, timeout=120)
+        wait_for(run_dir / CHECKPOINT_FILE, timeout=120)
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             rows = _metric_rows(run_dir) if (run_dir / METRICS_FILE).exists() else []
@@ -366,7 +366,7 @@ def test_a_stop_signal_checkpoints_the_step_it_arrives_in(
     exactly."""
     stopped = tmp_path / "stopped"
     proc = _start_and_signal(stopped, sig)
-    err = proc.stderr.read().decode() if proc.stderr is not None else ""
+    err = (tmp_path / "stderr.txt").read_text()
     assert proc.returncode == 128 + sig, err
     assert f"stopped by {sig.name} at step" in err and "--resume" in err
     step = int(load_checkpoint(stopped / CHECKPOINT_FILE)["step"])

@@ -81,7 +81,7 @@ def memory_child(steps: int) -> dict[str, Any]:
             checkpoint_every=0,
         )
         with quiet():
-            trainer.run()
+            trainer.run(stop_on_signal=False)  # nothing to keep: Ctrl-C stops at once
         rss["end of run + checkpoint"] = _max_rss_mb()
         capacity = buf.capacity
         per_transition = buf.memory_bytes_per_transition()

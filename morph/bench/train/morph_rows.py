@@ -93,7 +93,7 @@ def run_morph(case: Case, steps: int, learning_starts: int, seed: int, device: s
         trainer.agent.timer = timer  # the update's own sections, on the same clock
         build_start = time.perf_counter()
         with quiet():
-            trainer.run()
+            trainer.run(stop_on_signal=False)  # nothing to keep: Ctrl-C stops at once
         run_s = time.perf_counter() - build_start
         updates = trainer.agent.num_updates
         counts = trainer.agent.parameter_counts()
