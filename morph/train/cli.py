@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     except Stopped as stopped:
         name = signal.Signals(stopped.signum).name
         print(
-            f"morph.train: stopped by {name} at step {stopped.step:,} of {config.total_steps:,}; "
+            f"morph.train: stopped by {name} at step {stopped.step:,} of {stopped.total_steps:,}; "
             f"the checkpoint is written: resume with python -m morph.train --resume --run-dir "
             f"{run_dir}",
             file=sys.stderr,

@@ -96,10 +96,11 @@ def inherit_token_units(sac: SACConfig, config: TrainConfig, saved: dict[str, An
 class Stopped(Exception):
     """The training stopped on a stop signal after writing a checkpoint at ``step``."""
 
-    def __init__(self, signum: int, step: int) -> None:
+    def __init__(self, signum: int, step: int, total_steps: int) -> None:
         super().__init__(f"stopped by signal {signum} at step {step}; the checkpoint is written")
         self.signum = signum
         self.step = step
+        self.total_steps = total_steps
 
 
 class Trainer:
@@ -381,7 +382,7 @@ class Trainer:
         :class:`Stopped`."""
         if self._saved_step != self.step:
             self.save()
-        raise Stopped(int(stop.signum or 0), self.step)
+        raise Stopped(int(stop.signum or 0), self.step, self.config.total_steps)
 
     def run(self, resume: bool = False, *, stop_on_signal: bool = True) -> list[EvalResult]:
         """Train to ``total_steps``, evaluate, write ``eval.csv`` and ``done.json``.
