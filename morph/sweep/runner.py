@@ -367,10 +367,13 @@ def run_sweep(
                 save()
                 if not running:
                     break
+                results = executor.wait_any(timeout=STOP_POLL_S)
+                while not results and (forwarded or not stop.requested):  # nothing new to write
+                    results = executor.wait_any(timeout=STOP_POLL_S)
                 if stop.requested and not forwarded:  # (here, not in the handler: Ray re-entry)
                     executor.interrupt()
                     forwarded = True
-                for result in executor.wait_any(timeout=STOP_POLL_S):
+                for result in results:
                     running.discard(result.run_id)
                     _record_result(records[result.run_id], result, planned[result.run_id].resume)
                     bar.count(records[result.run_id].status)
