@@ -1,4 +1,4 @@
-"""What one SAC update measured (:class:`UpdateStats`).
+"""What one SAC update measured (:class:`UpdateStats`, and :class:`LoggedStats` as floats).
 
 The fields stay tensors on the agent's device: converting to python floats forces a host-device
 synchronisation, so the trainer converts only the updates it logs (:meth:`UpdateStats.to_floats`,
@@ -8,6 +8,7 @@ one synchronisation for all fields).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 
@@ -54,3 +55,24 @@ class UpdateStats:
         scalars = torch.stack([getattr(self, n).detach().float() for n in names])  # [S]
         flat = torch.cat([scalars, self.alpha.detach().float().reshape(-1)]).tolist()
         return dict(zip(names, flat[: len(names)], strict=True)), flat[len(names) :]
+
+
+@dataclass(frozen=True)
+class LoggedStats:
+    """An update's stats as python floats: what a checkpoint keeps of the latest update, so the
+    metrics rows after a resume carry it as the uninterrupted run's do."""
+
+    scalars: dict[str, float]
+    alphas: list[float]  # [num_groups]
+
+    @classmethod
+    def of_saved(cls, saved: list[Any]) -> LoggedStats:
+        """From ``list(stats.to_floats())`` as a checkpoint holds it: ``[{name: value}, [alpha]]``."""
+        if not (isinstance(saved, list | tuple) and len(saved) == 2):
+            raise ValueError(f"expected [scalars, alphas] of an update's stats; got {saved!r}")
+        scalars, alphas = saved
+        return cls({str(k): float(v) for k, v in dict(scalars).items()}, [float(a) for a in alphas])
+
+    def to_floats(self) -> tuple[dict[str, float], list[float]]:
+        """``({name: value}, alpha per group)``, as :meth:`UpdateStats.to_floats` gives them."""
+        return dict(self.scalars), list(self.alphas)

@@ -67,6 +67,7 @@ from morph.run_dir import (
 )
 from morph.sac import SACAgent, SACConfig, updates_due
 from morph.sac.state import saved_token_units
+from morph.sac.stats import LoggedStats, UpdateStats
 from morph.signals import StopRequest
 from morph.train.plateau import PlateauRule, PlateauState, training_arms_evaluated
 
@@ -198,6 +199,9 @@ class Trainer:
         self.obs: VecObs | None = None
         self.ep_stats: dict[str, list[tuple[float, bool]]] = defaultdict(list)
         """(return, success) of the episodes that ended since the last metrics row."""
+        self.last_update: UpdateStats | LoggedStats | None = None
+        """What the latest update measured: every metrics row carries it, also one that follows
+        a resume before the next update (with fewer than one update per log interval)."""
 
     # ------------------------------------------------------------------ setup
 
@@ -259,6 +263,9 @@ class Trainer:
             "step": self.step,
             "wall_time": self.wall_time,
             "episodes_since_log": {k: [list(e) for e in v] for k, v in self.ep_stats.items()},
+            "last_update": (
+                list(self.last_update.to_floats()) if self.last_update is not None else None
+            ),
             "hindsight": self.hindsight.state_dict() if self.hindsight is not None else None,
             "nstep": self.nstep.state_dict() if self.nstep is not None else None,
             "plateau": self.plateau.state_dict(),
@@ -288,6 +295,8 @@ class Trainer:
         self.ep_stats = defaultdict(list)
         for label, eps in ckpt["episodes_since_log"].items():
             self.ep_stats[label] = [(float(r), bool(s)) for r, s in eps]
+        saved = ckpt.get("last_update")  # (absent from checkpoints older than the field)
+        self.last_update = LoggedStats.of_saved(saved) if saved is not None else None
 
     # -------------------------------------------------------------------- loop
 
@@ -452,7 +461,6 @@ class Trainer:
         next_eval = _next_multiple(self.step, cfg.eval_every)
         next_ckpt = _next_multiple(self.step, cfg.checkpoint_every)
         ep_stats = self.ep_stats
-        stats = None
         bar = TrainingProgress(
             cfg.total_steps,
             self.step,
@@ -508,13 +516,16 @@ class Trainer:
                                 batch = self.buffer.sample(self.sac_config.batch_size)
                             with hooks.section("update"):
                                 stats = self.agent.update(batch)
+                            self.last_update = stats
                             hooks.on_update(self, stats)
                     self.wall_time = time.perf_counter() - t0
                     if self.step >= next_log:
                         now = time.perf_counter()
                         rate = (self.step - s_last) / max(now - t_last, 1e-9)
                         t_last, s_last = now, self.step
-                        writer.write(self.step, self.wall_time, _train_rows(ep_stats, stats, rate))
+                        writer.write(
+                            self.step, self.wall_time, _train_rows(ep_stats, self.last_update, rate)
+                        )
                         ep_stats.clear()
                         next_log = _next_multiple(self.step, cfg.log_every)
                     # A periodic evaluation due at the last step is left to the final one (one row per
@@ -621,7 +632,9 @@ def _where_done(done: np.ndarray, mask: np.ndarray, final: VecObs | None, nxt: V
 
 
 def _train_rows(
-    ep_stats: dict[str, list[tuple[float, bool]]], stats: Any, rate: float
+    ep_stats: dict[str, list[tuple[float, bool]]],
+    stats: UpdateStats | LoggedStats | None,
+    rate: float,
 ) -> list[tuple[str, str, float]]:
     rows: list[tuple[str, str, float]] = [("all", "env_steps_per_s", rate)]
     for label, eps in sorted(ep_stats.items()):

@@ -1,11 +1,12 @@
-"""UpdateStats: the per-joint entropy, the copied temperatures, one host sync for the floats."""
+"""UpdateStats: the per-joint entropy, the copied temperatures, one host sync for the floats;
+LoggedStats: the floats a checkpoint keeps."""
 
 from __future__ import annotations
 
 import pytest
 import torch
 
-from morph.sac.stats import UpdateStats
+from morph.sac.stats import LoggedStats, UpdateStats
 
 
 def test_of_step_divides_the_entropy_by_each_sample_s_real_joints_and_copies_alpha() -> None:
@@ -26,3 +27,19 @@ def test_of_step_divides_the_entropy_by_each_sample_s_real_joints_and_copies_alp
     scalars, per_group = stats.to_floats()
     assert scalars == {"critic_loss": 2.0, "actor_loss": -1.0, "entropy": 1.5, "q_mean": 3.0}
     assert per_group == [0.5, 0.25]
+
+
+def test_logged_stats_round_trip_the_floats_a_checkpoint_keeps() -> None:
+    stats = UpdateStats.of_step(
+        critic_loss=torch.tensor(2.0),
+        actor_loss=torch.tensor(-1.0),
+        q_mean=torch.tensor(3.0),
+        log_prob=torch.tensor([-2.0]),
+        n_real=torch.tensor([2]),
+        alpha=torch.tensor([0.5]),
+        alpha_loss=torch.tensor(0.125),
+    )
+    saved = list(stats.to_floats())
+    assert LoggedStats.of_saved(saved).to_floats() == stats.to_floats()
+    with pytest.raises(ValueError, match=r"expected \[scalars, alphas\]"):
+        LoggedStats.of_saved([{"critic_loss": 1.0}])

@@ -20,8 +20,10 @@ from morph import evaluate, train
 from morph.backbones import BACKBONES
 from morph.checkpoint import load_checkpoint
 from morph.config import TrainConfig
+from morph.hooks import TrainHooks
 from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE, DONE_FILE, EVAL_FILE, METRICS_FILE
 from morph.train import cli as train_cli
+from morph.train.loop import Trainer
 
 
 def _train(tmp: Path, *extra: str) -> int:
@@ -373,6 +375,43 @@ def test_a_stop_signal_checkpoints_the_step_it_arrives_in(
     logged = max(int(r["step"]) for r in _metric_rows(stopped))
     assert 400 < step < 1200 and step >= logged  # no row the checkpoint does not cover
     _assert_resumes_exactly(stopped, uninterrupted)
+
+
+class _CrashAfter(TrainHooks):
+    """Raise at the first update past ``step``, as a crash would end the run (after its
+    checkpoints)."""
+
+    def __init__(self, step: int) -> None:
+        self.step = step
+
+    def on_update(self, trainer, stats) -> None:  # type: ignore[no-untyped-def]
+        if trainer.step > self.step:
+            raise RuntimeError("crash")
+
+
+def test_a_resume_between_sparse_updates_logs_the_latest_update(tmp_path: Path) -> None:
+    """With fewer updates than log intervals (one per 250 arm-steps: at 313, 563), the rows at 500
+    carry the update of 313, which the checkpoint at 400 must keep for a resume from it."""
+    args = [*TINY, "--backbone", "mlp", "--envs", "env4", "--eval-envs", "env4", "--seed", "1",
+            "--updates-per-step", "0.004", "--total-steps", "800"]  # fmt: skip
+    full, crashed = tmp_path / "full", tmp_path / "crashed"
+    assert train.main([*args, "--run-dir", str(full)]) == 0
+    config = train.config_from_args(train.build_parser().parse_args(args))
+    with pytest.raises(RuntimeError, match="crash"):
+        Trainer(config, crashed, progress=False, hooks=_CrashAfter(500)).run()
+    assert int(load_checkpoint(crashed / CHECKPOINT_FILE)["step"]) == 400
+    assert train.main(["--resume", "--run-dir", str(crashed), "--no-progress"]) == 0
+
+    def losses(run_dir: Path) -> dict[tuple[int, str], float]:
+        return {
+            (int(r["step"]), r["metric"]): float(r["value"])
+            for r in _metric_rows(run_dir)
+            if r["metric"] in ("critic_loss", "actor_loss", "alpha")
+        }
+
+    expected = losses(full)
+    assert (500, "critic_loss") in expected and (300, "critic_loss") not in expected
+    assert losses(crashed) == pytest.approx(expected)
 
 
 def test_resume_of_a_finished_run_is_a_no_op(tmp_path: Path, capsys) -> None:
