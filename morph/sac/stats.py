@@ -66,7 +66,7 @@ class LoggedStats:
     alphas: list[float]  # [num_groups]
 
     @classmethod
-    def of_saved(cls, saved: list[Any]) -> LoggedStats:
+    def of_saved(cls, saved: Any) -> LoggedStats:
         """From ``list(stats.to_floats())`` as a checkpoint holds it: ``[{name: value}, [alpha]]``."""
         if not (isinstance(saved, list | tuple) and len(saved) == 2):
             raise ValueError(f"expected [scalars, alphas] of an update's stats; got {saved!r}")

@@ -200,8 +200,9 @@ class Trainer:
         self.ep_stats: dict[str, list[tuple[float, bool]]] = defaultdict(list)
         """(return, success) of the episodes that ended since the last metrics row."""
         self.last_update: UpdateStats | LoggedStats | None = None
-        """What the latest update measured: every metrics row carries it, also one that follows
-        a resume before the next update (with fewer than one update per log interval)."""
+        """What the latest update measured (None before the first): each metrics row after it
+        carries it, also one that follows a resume before the next update (with fewer than one
+        update per log interval)."""
 
     # ------------------------------------------------------------------ setup
 
