@@ -5,6 +5,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from morph.hooks import TrainHooks
+
 REPO = Path(__file__).resolve().parents[2]
 """The repository root (the working directory of the CLI subprocesses)."""
 
@@ -37,3 +39,19 @@ def wait_for(path: Path, timeout: float) -> None:
         if time.monotonic() > deadline:
             raise AssertionError(f"{path} did not appear within {timeout}s")
         time.sleep(0.05)
+
+
+class Killed(Exception):
+    """What :class:`KillAt` raises."""
+
+
+class KillAt(TrainHooks):
+    """Raise :class:`Killed` at the first update once the run reaches ``step``, as a SIGKILL would
+    end it (after the checkpoints written so far)."""
+
+    def __init__(self, step: int) -> None:
+        self.step = step
+
+    def on_update(self, trainer, stats) -> None:  # type: ignore[no-untyped-def]
+        if trainer.step >= self.step:
+            raise Killed

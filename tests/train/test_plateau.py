@@ -7,11 +7,10 @@ import json
 from pathlib import Path
 
 import pytest
-from reliability.tiny import TINY_RUN
+from reliability.tiny import TINY_RUN, KillAt, Killed
 
 from morph import train
 from morph.evaluation import EvalResult
-from morph.hooks import TrainHooks
 from morph.morphology import parse_env_list
 from morph.run_dir import DONE_FILE, EVAL_FILE, METRICS_FILE
 from morph.train import loop
@@ -146,21 +145,6 @@ def test_without_the_rule_the_same_run_goes_to_its_budget(tmp_path: Path, solved
     assert _done(run)["stopped_by"] == "total_steps" and _done(run)["step"] == 600
 
 
-class _Killed(Exception):
-    pass
-
-
-class _KillAt(TrainHooks):
-    """Raise once the run passes ``step``, as a SIGKILL would end it (after its checkpoints)."""
-
-    def __init__(self, step: int) -> None:
-        self.step = step
-
-    def on_update(self, trainer, stats) -> None:  # type: ignore[no-untyped-def]
-        if trainer.step >= self.step:
-            raise _Killed
-
-
 @pytest.mark.parametrize(
     ("checkpoint_every", "kill_at"),
     [(100, 350), (250, 280)],  # resumed at 300 (an evaluation's step, count 2); at 250 (count 1)
@@ -172,8 +156,8 @@ def test_a_run_killed_mid_streak_resumes_its_count(
     args = [*TINY_RUN, *STOP, "--checkpoint-every", str(checkpoint_every), "--total-steps", "2000"]
     assert train.main([*args, "--run-dir", str(direct)]) == 0
     config = train.config_from_args(train.build_parser().parse_args(args))
-    with pytest.raises(_Killed):  # a count lost at the resume would end the run later than 400
-        loop.Trainer(config, killed, progress=False, hooks=_KillAt(kill_at)).run()
+    with pytest.raises(Killed):  # a count lost at the resume would end the run later than 400
+        loop.Trainer(config, killed, progress=False, hooks=KillAt(kill_at)).run()
     assert not (killed / DONE_FILE).exists()
     assert train.main(["--resume", "--run-dir", str(killed), "--no-progress"]) == 0
     assert _done(killed)["stopped_by"] == "plateau"

@@ -14,13 +14,12 @@ from pathlib import Path
 
 import pytest
 import torch
-from reliability.tiny import TINY, wait_for  # tests/reliability/tiny.py
+from reliability.tiny import TINY, KillAt, Killed, wait_for  # tests/reliability/tiny.py
 
 from morph import evaluate, train
 from morph.backbones import BACKBONES
 from morph.checkpoint import load_checkpoint
 from morph.config import TrainConfig
-from morph.hooks import TrainHooks
 from morph.run_dir import CHECKPOINT_FILE, CONFIG_FILE, DONE_FILE, EVAL_FILE, METRICS_FILE
 from morph.train import cli as train_cli
 from morph.train.loop import Trainer
@@ -377,18 +376,6 @@ def test_a_stop_signal_checkpoints_the_step_it_arrives_in(
     _assert_resumes_exactly(stopped, uninterrupted)
 
 
-class _CrashAfter(TrainHooks):
-    """Raise at the first update past ``step``, as a crash would end the run (after its
-    checkpoints)."""
-
-    def __init__(self, step: int) -> None:
-        self.step = step
-
-    def on_update(self, trainer, stats) -> None:  # type: ignore[no-untyped-def]
-        if trainer.step > self.step:
-            raise RuntimeError("crash")
-
-
 def test_a_resume_between_sparse_updates_logs_the_latest_update(tmp_path: Path) -> None:
     """With fewer updates than log intervals (one per 250 arm-steps: at 313, 563), the rows at 500
     carry the update of 313, which the checkpoint at 400 must keep for a resume from it."""
@@ -397,8 +384,8 @@ def test_a_resume_between_sparse_updates_logs_the_latest_update(tmp_path: Path) 
     full, crashed = tmp_path / "full", tmp_path / "crashed"
     assert train.main([*args, "--run-dir", str(full)]) == 0
     config = train.config_from_args(train.build_parser().parse_args(args))
-    with pytest.raises(RuntimeError, match="crash"):
-        Trainer(config, crashed, progress=False, hooks=_CrashAfter(500)).run()
+    with pytest.raises(Killed):  # at the update of 563
+        Trainer(config, crashed, progress=False, hooks=KillAt(500)).run()
     assert int(load_checkpoint(crashed / CHECKPOINT_FILE)["step"]) == 400
     assert train.main(["--resume", "--run-dir", str(crashed), "--no-progress"]) == 0
 
