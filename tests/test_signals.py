@@ -33,12 +33,22 @@ def test_the_first_signal_is_recorded_and_the_second_reaches_the_previous_handle
     assert "morph.test: SIGTERM received: stopping soon" in capfd.readouterr().err
 
 
+@pytest.fixture
+def handled_sigint():
+    """SIGINT handled by Python, as in a terminal (a background shell starts it ignored, and an
+    ignored signal stays ignored inside the block)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 def test_a_disabled_request_installs_nothing(recorded_sigterm: list[int]) -> None:
     with StopRequest("morph.test", "x", enabled=False) as stop:
         os.kill(os.getpid(), signal.SIGTERM)
     assert recorded_sigterm == [signal.SIGTERM] and not stop.requested
 
 
+@pytest.mark.usefixtures("handled_sigint")
 def test_the_previous_handlers_come_back_after_the_block(recorded_sigterm: list[int]) -> None:
     before = signal.getsignal(signal.SIGINT)
     with StopRequest("morph.test", "x") as stop:

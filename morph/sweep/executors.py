@@ -112,6 +112,25 @@ class LocalExecutor:
         self._futures.clear()
 
 
+def run_job_in_ray_task(job: Job) -> JobResult:
+    """:func:`morph.sweep.jobs.run_job` as a Ray task, interruptible even where SIGINT is ignored.
+
+    Ray cancels a running task gently by raising a KeyboardInterrupt through SIGINT. A worker
+    started from a background shell (``nohup morph.sweep ... &``) inherits SIGINT ignored, and then
+    that cancel does nothing: the program would run to its end after the sweep stopped. So the
+    task restores Python's default SIGINT handler (a KeyboardInterrupt) while it runs.
+    """
+    restore = None
+    if threading.current_thread() is threading.main_thread():
+        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+            restore = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return run_job(job)
+    finally:
+        if restore is not None:
+            signal.signal(signal.SIGINT, restore)
+
+
 class RayExecutor:
     """Each run one Ray task asking for its ``cpus``/``gpus``; the task runs the subprocess.
 
@@ -147,7 +166,7 @@ class RayExecutor:
             kwargs = {"include_dashboard": False, **ray_init_kwargs}
             ray.init(num_cpus=cpus, **kwargs)
             self.slots = cpus
-        self._remote = ray.remote(run_job)
+        self._remote = ray.remote(run_job_in_ray_task)
         self._refs: dict[Any, str] = {}
         self._interrupted: set[Any] = set()
 

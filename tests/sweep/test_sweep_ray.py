@@ -1,4 +1,5 @@
-"""The Ray executor on a local Ray with 2 CPUs: one test (one Ray start), a few fake jobs."""
+"""The Ray executor: a local Ray with 2 CPUs in one test (one Ray start, a few fake jobs), and
+the task wrapper that keeps a job cancellable."""
 
 from __future__ import annotations
 
@@ -68,3 +69,25 @@ def _interrupt_a_sleeping_job(executor: RayExecutor, run_dir: Path):
     (result,) = executor.wait_any()
     assert time.monotonic() - start < 60  # stopped, not slept out
     return result, pid
+
+
+def test_a_ray_task_started_with_sigint_ignored_can_still_be_cancelled(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Ray's gentle cancel is a KeyboardInterrupt raised through SIGINT, which a worker started
+    from a background shell ignores; the task handles SIGINT while it runs, and gives it back."""
+    import signal
+
+    from morph.sweep import executors
+
+    seen = []
+    monkeypatch.setattr(
+        executors, "run_job", lambda job: seen.append(signal.getsignal(signal.SIGINT))
+    )
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        executors.run_job_in_ray_task(None)  # type: ignore[arg-type]
+        assert seen == [signal.default_int_handler]
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, old)
