@@ -121,9 +121,9 @@ def run_job_in_ray_task(job: Job) -> JobResult:
     task restores Python's default SIGINT handler (a KeyboardInterrupt) while it runs.
     """
     restore = None
-    if threading.current_thread() is threading.main_thread():
-        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
-            restore = signal.signal(signal.SIGINT, signal.default_int_handler)
+    in_main = threading.current_thread() is threading.main_thread()
+    if in_main and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        restore = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return run_job(job)
     finally:

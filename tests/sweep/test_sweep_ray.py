@@ -3,6 +3,7 @@ the task wrapper that keeps a job cancellable."""
 
 from __future__ import annotations
 
+import signal
 import time
 from pathlib import Path
 
@@ -76,8 +77,6 @@ def test_a_ray_task_started_with_sigint_ignored_can_still_be_cancelled(
 ) -> None:
     """Ray's gentle cancel is a KeyboardInterrupt raised through SIGINT, which a worker started
     from a background shell ignores; the task handles SIGINT while it runs, and gives it back."""
-    import signal
-
     from morph.sweep import executors
 
     seen = []
